@@ -1,0 +1,263 @@
+"""N Khepera II robots in one maze, stepped closed-loop together (SPEC §1-§3).
+
+Each robot is its own simulation of the same scene (robots never meet), stepped together by
+``mujoco.batch.Batch`` so that the Python cost per control step does not grow with N.
+
+Per trial (``reset``): a start pose and a seed per robot. All of a trial's randomness — IR noise
+and motor noise — is drawn from ``numpy.random.default_rng(seed)`` at reset, in a fixed order,
+so a robot's trajectory depends only on its seed, start and commands, never on which other
+robots share its batch.
+
+Per control step (``step``): in, integer wheel commands (N, 2) in Khepera units (left, right);
+out, normalised IR readings (N, 8) in [0, 1]. After each step the attributes below hold:
+
+  ``t``            control steps taken (the same for all robots)
+  ``ir``           (N, 8) readings the controller sees next
+  ``command``      (N, 2) commands given;  ``applied`` (N, 2) after motor noise
+  ``pose``         (N, 3) x, y (m), yaw (rad);  ``qpos`` (N, nq)
+  ``segment``      (N,) corridor index in the layout (last valid one)
+  ``contact``      (N,) bool, chassis touching a wall now
+  ``active``       (N,) bool, still being stepped (early stop / instability end a robot)
+  ``collisions``   (N,) int, wall contacts begun;  ``collided`` (N,) bool
+  ``turns``        list of N strings, the branch taken at each junction passed, in order
+  ``goal``         list of N labels of the goal reached (or None);  ``goal_step`` (N,) int, -1
+  ``unstable``     (N,) bool, the simulation went non-finite or raised a MuJoCo warning
+  ``events``       list of :class:`Event` of the last step only; ``all_events`` every one
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+from khepera_mj import robot
+from khepera_mj.maze import MazeLayout, MazeParams, build_layout, build_scene, named_maze
+from khepera_mj.sensors import IRModel
+
+N_IR = robot.N_IR
+MAX_UNITS = 127  # hardware limit of a Khepera speed command
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings. Times in seconds."""
+
+    control_dt: float = 0.032  # ours: Webots' basicTimeStep
+    timestep: float | None = None  # physics step; None: the robot model's (8 ms)
+    motor_noise: bool = True
+    motor_noise_prob: float = 0.2  # paper: +-1 with probability 20% per command per step
+    ir: IRModel = field(default_factory=IRModel)
+    sensor_noise: bool = True
+    stop_on_collision: bool = False
+    stop_on_goal: bool = False
+
+
+@dataclass(frozen=True)
+class Event:
+    step: int  # control step after which it was seen (1-based)
+    robot: int
+    kind: str  # "collision" | "junction" | "goal" | "end"
+    value: str = ""  # junction: the branch "L"/"R" then ":" and the junction label; goal: label
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A compiled maze scene with one robot, and its layout."""
+
+    layout: MazeLayout
+    drive: str
+    model: mujoco.MjModel
+    xml: str
+
+
+@functools.lru_cache(maxsize=16)
+def _scene_cached(params: MazeParams, drive: str, timestep: float | None) -> Scene:
+    layout = build_layout(params)
+    spec = build_scene(layout, drive, timestep=timestep)
+    model = spec.compile()
+    return Scene(layout, drive, model, spec.to_xml())
+
+
+def make_scene(maze: str | MazeParams, drive: str = "planar", timestep: float | None = None
+               ) -> Scene:
+    """Build (once per process, then cached) the scene for a maze name or parameters."""
+    params = named_maze(maze) if isinstance(maze, str) else maze
+    return _scene_cached(params, robot.check_drive(drive), timestep)
+
+
+def substeps(model: mujoco.MjModel, control_dt: float) -> int:
+    """Physics steps per control step; refuses a control step that is not a whole number."""
+    n = round(control_dt / model.opt.timestep)
+    if n < 1 or abs(n * model.opt.timestep - control_dt) > 1e-9 * max(1.0, control_dt):
+        raise ValueError(f"control_dt={control_dt} s is not a whole number of physics steps of "
+                         f"{model.opt.timestep} s: choose a timestep that divides it")
+    return n
+
+
+class Simulator:
+    """N robots in one scene; see the module docstring for the per-step interface."""
+
+    def __init__(self, scene: Scene, n: int, config: SimConfig = SimConfig(), *,
+                 nthread: int = 1):
+        if n < 1:
+            raise ValueError(f"n={n}: need at least one robot")
+        if scene.model.opt.timestep != (config.timestep or scene.model.opt.timestep):
+            raise ValueError("config.timestep differs from the scene's: build the scene with "
+                             "make_scene(..., timestep=config.timestep)")
+        self.scene, self.layout, self.n, self.config = scene, scene.layout, n, config
+        self.drive = scene.drive
+        self.nsub = substeps(scene.model, config.control_dt)
+        self.batch = Batch(scene.model, nsim=n, nthread=nthread)
+        self._qpos, self._ctrl = self.batch.bind("qpos"), self.batch.bind("ctrl")
+        self._sensordata = self.batch.bind("sensordata")
+        self._key = scene.model.key("start").id
+        segs = self.layout.segments
+        self._parent = np.array([s.parent for s in segs])
+        self._labels = [s.label for s in segs]
+        goal_rect = np.full((len(segs), 4), np.nan)
+        for g in self.layout.goals:
+            goal_rect[g.segment] = g.rect
+        self._goal_rect = goal_rect
+        self._goal_label = {g.segment: g.label for g in self.layout.goals}
+        self.t = 0
+        self._horizon = 0
+
+    # ------------------------------------------------------------------ trial set-up
+    def reset(self, seeds: Sequence[int | Sequence[int]], steps: int,
+              starts: np.ndarray | None = None) -> np.ndarray:
+        """Start a trial of at most ``steps`` control steps. ``seeds``: one per robot (an int or
+        a sequence of ints for ``numpy.random.default_rng``); ``starts``: (N, 3) poses x, y, yaw,
+        or None for the maze's start pose. Returns the first IR readings (N, 8)."""
+        n = self.n
+        if len(seeds) != n:
+            raise ValueError(f"got {len(seeds)} seeds for {n} robots")
+        starts = np.tile(self.layout.start, (n, 1)) if starts is None \
+            else np.asarray(starts, dtype=float).reshape(n, 3)
+        self._horizon, self.t = int(steps), 0
+        gauss = np.empty((n, steps + 1, N_IR))
+        delta = np.zeros((n, steps, 2), dtype=np.int64)
+        p = self.config.motor_noise_prob
+        for i, seed in enumerate(seeds):  # fixed draw order: IR noise, then motor noise
+            rng = np.random.default_rng(seed)
+            gauss[i] = rng.standard_normal((steps + 1, N_IR))
+            hit = rng.random((steps, 2)) < p
+            sign = rng.integers(0, 2, size=(steps, 2)) * 2 - 1
+            delta[i] = np.where(hit, sign, 0)
+        self._gauss = gauss if self.config.sensor_noise else None
+        self._delta = delta if self.config.motor_noise else None
+        self.batch.reset(keyframe=np.full(n, self._key), stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._qpos[:] = np.stack([robot.start_qpos(self.drive, s) for s in starts])
+        self.batch.forward()
+        self.command = np.zeros((n, 2), dtype=np.int64)
+        self.applied = np.zeros((n, 2), dtype=np.int64)
+        self.active = np.ones(n, dtype=bool)
+        self.unstable = np.zeros(n, dtype=bool)
+        self.collisions = np.zeros(n, dtype=np.int64)
+        self.collided = np.zeros(n, dtype=bool)
+        self.turns = [""] * n
+        self.goal: list[str | None] = [None] * n
+        self.goal_step = np.full(n, -1, dtype=np.int64)
+        self.end_step = np.full(n, -1, dtype=np.int64)
+        self.events: list[Event] = []
+        self.all_events: list[Event] = []
+        self._read_state()
+        self.segment = np.maximum(self.layout.segment_at(self.pose[:, :2]), 0)
+        self.contact = self._touch > 0
+        return self.ir
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, commands: np.ndarray) -> np.ndarray:
+        """Apply integer wheel commands (N, 2) for one control step; returns the new IR (N, 8).
+        Robots that have stopped ignore their commands and keep their last state."""
+        if self.t >= self._horizon:
+            raise RuntimeError(f"trial is {self._horizon} steps long: call reset() first")
+        cmd = np.asarray(commands)
+        if cmd.shape != (self.n, 2) or not np.issubdtype(cmd.dtype, np.integer):
+            raise ValueError(f"commands must be an integer array of shape ({self.n}, 2), "
+                             f"got {cmd.dtype} {cmd.shape}")
+        act = self.active
+        self.command = np.where(act[:, None], cmd, self.command)
+        applied = cmd + self._delta[:, self.t] if self._delta is not None else cmd
+        self.applied = np.where(act[:, None], np.clip(applied, -MAX_UNITS, MAX_UNITS), self.applied)
+        self._ctrl[:, :2] = self.applied
+        self.t += 1
+        self.events = []
+        if act.all():
+            self.batch.step(nstep=self.nsub)
+        elif act.any():
+            self.batch.step(ids=np.flatnonzero(act), nstep=self.nsub)
+        self._read_state()
+        self._update_events(act)
+        if self.t == self._horizon:
+            for i in np.flatnonzero(self.active):
+                self._end(i)
+        return self.ir
+
+    def _read_state(self) -> None:
+        self.qpos = self._qpos.copy()
+        self.pose = robot.pose_from_qpos(self.drive, self.qpos)
+        data = self._sensordata
+        gauss = None if self._gauss is None else self._gauss[:, self.t]
+        ir = self.config.ir.normalised(data[:, :N_IR], gauss)
+        if self.t > 0:  # stopped robots keep their last readings
+            ir = np.where(self.active[:, None], ir, self.ir)
+        self.ir = ir
+        self._touch = data[:, N_IR]
+
+    def _emit(self, robot_index: int, kind: str, value: str = "") -> None:
+        ev = Event(self.t, int(robot_index), kind, value)
+        self.events.append(ev)
+        self.all_events.append(ev)
+
+    def _end(self, i: int) -> None:
+        self.active[i] = False
+        self.end_step[i] = self.t
+        self._emit(i, "end", self.goal[i] or "")
+
+    def _update_events(self, act: np.ndarray) -> None:
+        bad = act & ~(np.isfinite(self.qpos).all(axis=1)
+                      & (self.batch.warning[:, :, 0].sum(axis=1) == 0))
+        for i in np.flatnonzero(bad):
+            self.unstable[i] = True
+            self._end(i)
+        act = act & ~bad
+        contact = self._touch > 0
+        new_contact = act & contact & ~self.contact
+        self.contact = np.where(act, contact, self.contact)
+        self.collisions += new_contact
+        self.collided |= new_contact
+        for i in np.flatnonzero(new_contact):
+            self._emit(i, "collision")
+        seg = self.layout.segment_at(self.pose[:, :2])
+        seg = np.where(act & (seg >= 0), seg, self.segment)
+        moved = seg != self.segment
+        for i in np.flatnonzero(moved):
+            old, new = self.segment[i], seg[i]
+            if self._parent[new] == old:  # entered a child corridor: a junction passed
+                branch = self._labels[new][-1]
+                self.turns[i] += branch
+                self._emit(i, "junction", f"{branch}:{self._labels[old]}")
+        self.segment = seg
+        rect = self._goal_rect[seg]
+        x, y = self.pose[:, 0], self.pose[:, 1]
+        in_goal = act & (x >= rect[:, 0]) & (x <= rect[:, 2]) & (y >= rect[:, 1]) & (y <= rect[:, 3])
+        for i in np.flatnonzero(in_goal & (self.goal_step < 0)):
+            self.goal[i] = self._goal_label[int(seg[i])]
+            self.goal_step[i] = self.t
+            self._emit(i, "goal", self.goal[i])
+        stop = np.zeros(self.n, dtype=bool)
+        if self.config.stop_on_collision:
+            stop |= new_contact
+        if self.config.stop_on_goal:
+            stop |= in_goal
+        for i in np.flatnonzero(stop & self.active):
+            self._end(i)
+
+    @property
+    def done(self) -> bool:
+        """True when no robot is still being stepped."""
+        return not self.active.any()

@@ -179,11 +179,15 @@ def _check_params(p: MazeParams) -> None:
                         f"{ROBOT_DIAMETER_M / 2} m behind its centre")
     lengths = p.scaled_lengths()
     for k, length in enumerate(lengths):
-        need = p.width / 2 + (p.goal_depth if k == p.depth else p.width / 2) + 0.01
-        if not length > need:
+        if k == 0:
+            need, why = p.width / 2 + ROBOT_DIAMETER_M / 2, "half a junction square + the robot"
+        elif k == p.depth:
+            need, why = p.width / 2 + p.goal_depth, "half a junction square + goal_depth"
+        else:
+            need, why = p.width, "half a junction square at each end"
+        if not length > need + 0.01:
             raise MazeError(f"lengths[{k}]={p.lengths[k]!r} (scaled {length:.3f} m) is too short: "
-                            f"it must exceed {need:.3f} m (junction square"
-                            f"{' + goal_depth' if k == p.depth else ' at each end'})")
+                            f"it must exceed {need + 0.01:.3f} m ({why} + 1 cm)")
 
 
 def build_layout(params: MazeParams) -> MazeLayout:

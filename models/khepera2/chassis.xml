@@ -20,5 +20,5 @@
   <!-- drive: where the planar drive's servos act (the axle centre); bumper: a volume just outside
        the chassis rim, above the support balls, whose contacts the touch sensor counts as wall hits -->
   <site name="drive" pos="0 0 0" size="0.002" group="4"/>
-  <site name="bumper" type="cylinder" size="0.037 0.0145" pos="0 0 0.0105" rgba="1 0 0 0.1" group="5"/>
+  <site name="bumper" type="cylinder" size="0.037 0.0155" pos="0 0 0.0105" rgba="1 0 0 0.1" group="5"/>
 </mujoco>

@@ -1,0 +1,104 @@
+"""The ``khepera`` command line. Each subcommand is a small function; bad input of any kind ends
+in one line on stderr naming the problem and the fix, and exit status 2 (set KHEPERA_DEBUG=1 for
+the traceback)."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from khepera_mj import maze, robot
+
+STANDARD_SCENES = ("tmaze", "eight-goal", "enlarged")
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as for every other bad input
+        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _cmd_maze(args) -> int:
+    if args.standard:
+        out = robot.MODELS_DIR / "mazes"
+        out.mkdir(exist_ok=True)
+        for name in STANDARD_SCENES:
+            for drive in robot.DRIVES:
+                lay = maze.build_layout(maze.named_maze(name))
+                path = maze.write_scene(maze.build_scene(lay, drive), out / f"{name}_{drive}.xml")
+                print(f"wrote {path}")
+        return 0
+    if not args.name or not args.out:
+        raise UsageError("khepera maze: give NAME and --out FILE.xml (or --standard)")
+    overrides = {}
+    if args.depth is not None:
+        overrides["depth"] = args.depth
+        base = maze.named_maze(args.name)
+        if args.depth != base.depth:  # extend or cut the per-level lengths to the new depth
+            lengths = list(base.lengths[: args.depth + 1])
+            while len(lengths) < args.depth + 1:
+                lengths.append(round(lengths[-1] * 0.8, 4))
+            overrides["lengths"] = tuple(lengths)
+    if args.scale is not None:
+        overrides["scale"] = args.scale
+    if args.width is not None:
+        overrides["width"] = args.width
+    params = maze.named_maze(args.name, **overrides)
+    layout = maze.build_layout(params)
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise UsageError(f"--out {out}: folder {out.parent} does not exist")
+    maze.write_scene(maze.build_scene(layout, args.drive), out)
+    print(f"wrote {out}: {params.name}, depth {params.depth}, {len(layout.goals)} goals "
+          f"({', '.join(layout.goal_labels)}), drive {args.drive}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from khepera_mj.demo import run_demo
+    return run_demo(drive=args.drive, maze_name=args.maze)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="khepera", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    m = sub.add_parser("maze", help="write a generated maze scene (MJCF)")
+    m.add_argument("name", nargs="?", choices=list(maze.NAMED_MAZES), metavar="NAME",
+                   help=f"one of {', '.join(maze.NAMED_MAZES)}")
+    m.add_argument("--depth", type=int)
+    m.add_argument("--scale", type=float, help="length scale (2 = the enlarged maze)")
+    m.add_argument("--width", type=float, help="corridor width (m)")
+    m.add_argument("--drive", choices=robot.DRIVES, default="planar")
+    m.add_argument("--out", help="FILE.xml")
+    m.add_argument("--standard", action="store_true",
+                   help="rewrite the standard scenes in models/mazes/")
+    m.set_defaults(func=_cmd_maze)
+
+    d = sub.add_parser("demo", help="drive a hand-written controller to every goal and report")
+    d.add_argument("--maze", choices=list(maze.NAMED_MAZES), default="eight-goal")
+    d.add_argument("--drive", choices=robot.DRIVES, default="planar")
+    d.set_defaults(func=_cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except (UsageError, maze.MazeError, ValueError, FileNotFoundError) as e:
+        if os.environ.get("KHEPERA_DEBUG"):
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

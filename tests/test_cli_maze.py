@@ -1,0 +1,35 @@
+"""`khepera maze` and `khepera demo` through the real console script."""
+import subprocess
+import sys
+
+import mujoco
+
+
+def khepera(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "evolve.cli", *args], capture_output=True,
+                          text=True, **kw)
+
+
+def test_maze_writes_a_loadable_scene(tmp_path):
+    out = tmp_path / "m.xml"
+    r = khepera("maze", "eight-goal", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert model.nsensor == 9 and model.nkey == 1
+
+
+def test_maze_bad_input_is_one_line_exit_2(tmp_path):
+    for args in (["maze", "nine-goal", "--out", str(tmp_path / "x.xml")],
+                 ["maze", "eight-goal", "--width", "0.05", "--out", str(tmp_path / "x.xml")],
+                 ["maze", "eight-goal", "--depth", "0", "--out", str(tmp_path / "x.xml")],
+                 ["maze", "eight-goal", "--out", str(tmp_path / "no" / "x.xml")]):
+        r = khepera(*args)
+        assert r.returncode == 2, args
+        assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error:"), r.stderr
+    assert not list(tmp_path.iterdir()), "nothing written"
+
+
+def test_demo_reaches_every_goal():
+    r = khepera("demo", "--maze", "tmaze")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2/2 robots reached" in r.stdout

@@ -63,6 +63,11 @@ def _cmd_demo(args) -> int:
     return run_demo(drive=args.drive, maze_name=args.maze)
 
 
+def _cmd_evolve(args) -> int:
+    from evolve.commands import evolve_command
+    return evolve_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="khepera", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -79,6 +84,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rewrite the standard scenes in models/mazes/")
     m.set_defaults(func=_cmd_maze)
 
+    e = sub.add_parser("evolve", help="evolve controllers (experiment 1 or 2)")
+    e.add_argument("experiment", metavar="{tmaze|eight-goal|smoke|FILE.toml}")
+    e.add_argument("--out", help="run folder (default runs/NAME-seedS)")
+    e.add_argument("--generations", type=int)
+    e.add_argument("--population", type=int, help="population size (parents = population / 4)")
+    e.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    e.add_argument("--seed", type=int)
+    e.add_argument("--drive", choices=robot.DRIVES)
+    e.add_argument("--resume", action="store_true", help="continue the run in --out")
+    e.add_argument("--scheduler", metavar="ADDR",
+                   help="Dask scheduler tcp://HOST:PORT, or 'local' for a LocalCluster")
+    e.add_argument("--lower", metavar="DIR_OR_JSON",
+                   help="experiment-1 controller (run folder or best.json) for eight-goal")
+    e.add_argument("--post-eval-only", action="store_true",
+                   help="only re-run the post-evaluation of the run in --out")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=_cmd_evolve)
+
     d = sub.add_parser("demo", help="drive a hand-written controller to every goal and report")
     d.add_argument("--maze", choices=list(maze.NAMED_MAZES), default="eight-goal")
     d.add_argument("--drive", choices=robot.DRIVES, default="planar")
@@ -90,13 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (UsageError, maze.MazeError, ValueError, FileNotFoundError) as e:
+    except (UsageError, maze.MazeError, ValueError, FileNotFoundError, RuntimeError) as e:
         if os.environ.get("KHEPERA_DEBUG"):
             raise
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("interrupted: a run folder stays resumable (khepera evolve ... --resume)",
+              file=sys.stderr)
         return 130
 
 

@@ -39,7 +39,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,9 +48,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from khepera_mj.ctrnn import CTRNN
+from khepera_mj.files import atomic_write_text
 
 __all__ = ["Architecture", "BatchController", "Controller", "ControllerFileError",
-           "save_controller", "load_controller", "GROUPS", "LEVELS", "EXPERIMENTS",
+           "save_controller", "load_controller", "dumps_controller", "loads_controller", "GROUPS", "LEVELS", "EXPERIMENTS",
            "CONNECTIVITIES", "FORMAT", "VERSION"]
 
 GROUPS = ("motor", "lower_hidden", "control", "task", "higher_hidden")
@@ -353,9 +353,8 @@ def _check(controller: Controller, where: str) -> dict[str, np.ndarray]:
 _INNER_LIST = re.compile(r"\[\n\s*([^\[\]{}\"\n]*(?:\n[^\[\]{}\"\n]*)*)\n\s*\]")
 
 
-def save_controller(path: str | os.PathLike, controller: Controller) -> None:
-    """Write ``controller`` as indented JSON, atomically (temp file in the same folder, os.replace)."""
-    where = os.fspath(path)
+def dumps_controller(controller: Controller, where: str = "controller") -> str:
+    """The controller as indented JSON text (validated first)."""
     params = _check(controller, where)
     doc = {"format": FORMAT, "version": VERSION, "experiment": controller.experiment,
            "architecture": controller.architecture.to_dict(),
@@ -367,18 +366,12 @@ def save_controller(path: str | os.PathLike, controller: Controller) -> None:
         raise _err(where, f"cannot write as JSON: {e}")
     # Innermost number lists (one matrix row) on one line; floats are repr'd, so they round-trip.
     text = _INNER_LIST.sub(lambda m: "[" + ", ".join(s.strip() for s in m.group(1).split(",")) + "]", text)
-    folder = os.path.dirname(os.path.abspath(where))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(where) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, where)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    return text + "\n"
+
+
+def save_controller(path: str | os.PathLike, controller: Controller) -> None:
+    """Write ``controller`` as indented JSON, atomically (temp file in the same folder, os.replace)."""
+    atomic_write_text(path, dumps_controller(controller, os.fspath(path)))
 
 
 def load_controller(path: str | os.PathLike) -> Controller:
@@ -390,6 +383,11 @@ def load_controller(path: str | os.PathLike) -> Controller:
         raise _err(where, "no such file")
     except (OSError, UnicodeDecodeError) as e:
         raise _err(where, f"cannot read: {e}")
+    return loads_controller(text, where)
+
+
+def loads_controller(text: str, where: str = "controller") -> Controller:
+    """Parse and validate controller JSON text; ``where`` names its source in errors."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:

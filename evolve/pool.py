@@ -1,0 +1,103 @@
+"""Executors that evaluate a generation's chunks: in this process, on a local process pool, or on
+a Dask cluster. All three take the same calls and return results in submission order, so the
+GA never knows which one ran its trials.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Callable, Sequence
+
+
+class WorkerLost(RuntimeError):
+    """Workers kept dying; the run folder stays resumable."""
+
+
+class SerialPool:
+    """Everything in this process (``--workers 1``)."""
+
+    name = "serial"
+
+    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+        return [fn(*args) for args in calls]
+
+    def close(self) -> None:
+        pass
+
+
+class LocalPool:
+    """A process pool of ``workers`` processes (spawned, so no state leaks in from the parent).
+    A worker that dies takes the pool with it: the calls are run again on a fresh pool, up to
+    ``retries`` times."""
+
+    name = "local"
+
+    def __init__(self, workers: int, retries: int = 2):
+        self.workers, self.retries = workers, retries
+        self._ctx = multiprocessing.get_context("spawn")
+        self._pool = None
+
+    def _executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx)
+        return self._pool
+
+    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+        for attempt in range(self.retries + 1):
+            try:
+                futures = [self._executor().submit(fn, *args) for args in calls]
+                return [f.result() for f in futures]
+            except BrokenProcessPool:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+        raise WorkerLost(f"a worker process died {self.retries + 1} times in one generation; "
+                         f"the run folder is resumable (--resume)")
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+class DaskPool:
+    """Dask distributed: ``scheduler`` is ``tcp://HOST:PORT`` of a running scheduler, or
+    ``local`` for a LocalCluster of ``workers`` single-threaded worker processes."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str, workers: int, retries: int = 2):
+        from dask.distributed import Client, LocalCluster
+        self._cluster = None
+        self.retries = retries
+        if scheduler == "local":
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None)
+            self.client = Client(self._cluster)
+        else:
+            self.client = Client(scheduler, timeout="20s")
+
+    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+        from distributed.scheduler import KilledWorker
+        futures = [self.client.submit(fn, *args, pure=False, retries=self.retries)
+                   for args in calls]
+        try:
+            return self.client.gather(futures)
+        except KilledWorker as e:
+            raise WorkerLost(f"Dask workers kept dying on one task ({e}); the run folder is "
+                             f"resumable (--resume)") from None
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_pool(workers: int | None, scheduler: str | None):
+    """The executor a command line asks for: ``--scheduler`` picks Dask, else ``--workers``
+    processes (default: one per core; 1 runs in this process)."""
+    workers = workers or os.cpu_count() or 1
+    if scheduler:
+        return DaskPool(scheduler, workers)
+    return SerialPool() if workers == 1 else LocalPool(workers)

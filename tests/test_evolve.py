@@ -1,0 +1,118 @@
+"""`khepera evolve` end to end, through the real command, real worker processes and Dask."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from khepera_mj.controller import load_controller
+
+SMALL_TMAZE = ["tmaze", "--generations", "3", "--population", "16", "--seed", "7", "--quiet"]
+
+
+def khepera(*args, check=True, **kw):
+    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
+                       capture_output=True, text=True, **kw)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def test_same_result_whatever_the_executor(tmp_path):
+    a, b, c = tmp_path / "A", tmp_path / "B", tmp_path / "C"
+    khepera("evolve", *SMALL_TMAZE, "--workers", 1, "--out", a)
+    khepera("evolve", *SMALL_TMAZE, "--workers", 2, "--out", b)
+    khepera("evolve", *SMALL_TMAZE, "--workers", 2, "--scheduler", "local", "--out", c)
+    for name in ("history.csv", "best.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes() == (c / name).read_bytes()
+    assert len((a / "history.csv").read_text().splitlines()) == 4
+    for name in ("config.toml", "checkpoint.npz", "timings.csv", "fitness.png", "post_eval.json"):
+        assert (a / name).exists()
+    best = load_controller(a / "best.json")
+    assert best.provenance["generation"] == 2 and best.experiment == "tmaze"
+
+
+def test_resume_gives_the_uninterrupted_history(tmp_path):
+    full, part = tmp_path / "full", tmp_path / "part"
+    khepera("evolve", "smoke", "--generations", 6, "--workers", 1, "--quiet", "--out", full)
+    khepera("evolve", "smoke", "--generations", 3, "--workers", 1, "--quiet", "--out", part)
+    r = khepera("evolve", "smoke", "--generations", 3, "--workers", 1, "--quiet", "--out", part,
+                check=False)
+    assert r.returncode == 2 and "--resume" in r.stderr, "an existing run is not overwritten"
+    khepera("evolve", "smoke", "--generations", 6, "--workers", 1, "--quiet", "--out", part,
+            "--resume")
+    assert (full / "history.csv").read_bytes() == (part / "history.csv").read_bytes()
+    assert (full / "best.json").read_bytes() == (part / "best.json").read_bytes()
+
+
+def test_sigkill_mid_generation_resumes_to_the_same_result(tmp_path):
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    args = ["evolve", "smoke", "--generations", 5, "--workers", 2, "--quiet"]
+    khepera(*args, "--out", ref)
+    proc = subprocess.Popen([sys.executable, "-m", "evolve.cli", *map(str, args), "--out",
+                             str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    history = killed / "history.csv"
+    while time.time() < deadline and not (history.exists()
+                                          and len(history.read_text().splitlines()) >= 3):
+        time.sleep(0.05)
+    time.sleep(0.15)  # into the next generation's evaluation
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    rows = len(history.read_text().splitlines()) - 1
+    assert 2 <= rows < 5, "killed mid-run"
+    khepera(*args, "--out", killed, "--resume")
+    assert (ref / "history.csv").read_bytes() == (killed / "history.csv").read_bytes()
+
+
+def test_eight_goal_freezes_the_lower_level(tmp_path):
+    lower, c = tmp_path / "lower", tmp_path / "C"
+    khepera("evolve", "smoke", "--generations", 1, "--workers", 1, "--quiet", "--out", lower)
+    r = khepera("evolve", "eight-goal", "--generations", 1, "--population", 8, "--out", c,
+                check=False)
+    assert r.returncode == 2 and "--lower" in r.stderr and not c.exists()
+    khepera("evolve", "eight-goal", "--lower", lower, "--generations", 2, "--population", 8,
+            "--out", c, "--quiet", "--workers", 2)
+    a, b = load_controller(lower / "best.json"), load_controller(c / "best.json")
+    sl = a.architecture.levels
+    lo, ctl = sl["lower"], sl["control"]
+    assert (a.parameters["W"][lo, lo] == b.parameters["W"][lo, lo]).all()
+    assert (a.parameters["V"][lo] == b.parameters["V"][lo]).all()
+    assert (a.parameters["W"][lo, ctl] == b.parameters["W"][lo, ctl]).all()
+    assert (a.parameters["W"][ctl, lo] == b.parameters["W"][ctl, lo]).all()
+    assert (a.parameters["tau"][lo] == b.parameters["tau"][lo]).all()
+    assert (a.parameters["theta"][lo] == b.parameters["theta"][lo]).all()
+    post = json.loads((c / "post_eval.json").read_text())
+    assert len(post["sets"]) == 12 and "stable_goals" in post
+
+
+@pytest.mark.parametrize("content,match", [
+    ("[experiment]\nkind = 'tmaze'\n[ga]\nbogus = 1\n", "ga.bogus"),
+    ("[experiment]\nkind = 'tmaze'\n[ga]\npopulation = 'x'\n", "ga.population"),
+    ("[experiment]\nkind = 'tmaze'\n[sim]\nmotor_noise_prob = 2.0\n", "sim.motor_noise_prob"),
+])
+def test_bad_input_fails_at_once_writing_nothing(tmp_path, content, match):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(content)
+    out = tmp_path / "out"
+    r = khepera("evolve", cfg, "--out", out, check=False)
+    assert r.returncode == 2 and match in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_unwritable_out_and_bad_options(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = khepera("evolve", "smoke", "--out", blocker / "run", check=False)
+    assert r.returncode == 2 and "cannot write" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = khepera("evolve", "smoke", "--workers", 0, "--out", tmp_path / "w", check=False)
+    assert r.returncode == 2 and "--workers" in r.stderr and not (tmp_path / "w").exists()
+    r = khepera("evolve", "nine-goal", "--out", tmp_path / "n", check=False)
+    assert r.returncode == 2 and "nine-goal" in r.stderr

@@ -68,6 +68,29 @@ def _cmd_evolve(args) -> int:
     return evolve_command(args)
 
 
+def _cmd_render(args) -> int:
+    from replay.commands import render_command
+    return render_command(args)
+
+
+def _cmd_replay(args) -> int:
+    from replay.commands import replay_command
+    return replay_command(args)
+
+
+def _size(text: str) -> tuple[int, int]:
+    from replay.commands import parse_size
+    return parse_size(text)
+
+
+def _video_options(p) -> None:
+    p.add_argument("--camera", choices=("top", "follow"), default="top")
+    p.add_argument("--fps", type=int, default=30, help="video frame rate (one frame per step)")
+    p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH",
+                   help="video size (default 640x480)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="khepera", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -101,6 +124,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only re-run the post-evaluation of the run in --out")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_evolve)
+
+    r = sub.add_parser("render", help="run one trial of a controller; write a log and/or video")
+    r.add_argument("source", metavar="RUN_DIR|CONTROLLER.json")
+    r.add_argument("--maze", choices=("tmaze", "eight-goal", "enlarged", "depth4"))
+    r.add_argument("--epoch", choices=("left", "right"), help="tmaze controllers: bias set")
+    r.add_argument("--task-set", type=int, metavar="I", help="eight-goal: gamma_task(0) set")
+    r.add_argument("--gamma", metavar="G0,G1", help="eight-goal: gamma_task(0) given directly")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--steps", type=int, help="trial length (default: the run's; enlarged 2000)")
+    r.add_argument("--heading", type=float, default=90.0, help="start heading, degrees")
+    r.add_argument("--drive", choices=robot.DRIVES)
+    r.add_argument("--log", metavar="FILE.mcap")
+    r.add_argument("--video", metavar="FILE.mp4")
+    _video_options(r)
+    r.set_defaults(func=_cmd_render)
+
+    q = sub.add_parser("replay", help="read an episode log: --info, --video, --plot, --verify")
+    q.add_argument("file", metavar="FILE.mcap")
+    q.add_argument("--info", action="store_true", help="print a summary")
+    q.add_argument("--video", metavar="FILE.mp4", help="render from the log alone")
+    q.add_argument("--plot", metavar="FILE.png", help="Figures 2 and 4 for this trial")
+    q.add_argument("--verify", action="store_true",
+                   help="re-simulate from the log's controller, config and seed")
+    _video_options(q)
+    q.set_defaults(func=_cmd_replay)
 
     d = sub.add_parser("demo", help="drive a hand-written controller to every goal and report")
     d.add_argument("--maze", choices=list(maze.NAMED_MAZES), default="eight-goal")

@@ -30,7 +30,7 @@ def evolve_command(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise config_mod.ConfigError(f"--workers {args.workers}: expected an integer >= 1")
     out = Path(args.out) if args.out else Path("runs") / run_name(cfg)
-    lower = resolve_lower(args.lower) if args.lower and not args.resume else None
+    lower = resolve_lower(args.lower) if args.lower else None
     run = Run(cfg, out, resume=args.resume or args.post_eval_only, lower=lower)
     if args.post_eval_only:
         _report_post(run.post_evaluate(), out)

@@ -13,8 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
 from khepera_mj import maze as maze_mod
@@ -112,25 +110,29 @@ class Evaluator:
         return self._sims[n]
 
     def run(self, params: dict, trials: Trials, *, controller_args: dict | None = None,
-            on_step: Callable | None = None) -> dict:
+            headings: np.ndarray | None = None, recorder=None) -> dict:
         """Run trials whose per-trial parameters are ``params`` (stacked on axis 0); returns the
         task's per-trial results. ``controller_args`` overrides what the task tells the
-        controller (e.g. gamma_task0 or clamp); ``on_step(sim, controller)`` sees every step."""
+        controller (e.g. gamma_task0 or clamp); ``headings`` (rad) the task's start headings;
+        a ``recorder`` gets ``start(sim, controller)`` and ``step(sim, controller, ir_in)``."""
         n = len(trials)
         sim = self.simulator(n)
         args = self.task.controller_args(trials.epoch) if controller_args is None \
             else controller_args
         ctrl = BatchController(self.arch, params, **args)
         starts = np.tile(self.scene.layout.start, (n, 1))
-        starts[:, 2] = self.task.heading(trials.trial)
+        starts[:, 2] = self.task.heading(trials.trial) if headings is None else headings
         ir = sim.reset(seeds=[list(map(int, s)) for s in trials.seeds], steps=self.steps,
                        starts=starts)
         acc = self.task.begin(trials.epoch)
+        if recorder is not None:
+            recorder.start(sim, ctrl)
         for _ in range(self.steps):
+            ir_in = ir
             ir = sim.step(ctrl.step(ir))
             self.task.on_step(sim, acc)
-            if on_step is not None:
-                on_step(sim, ctrl)
+            if recorder is not None:
+                recorder.step(sim, ctrl, ir_in)
             if sim.done:
                 break
         return self.task.results(sim, acc)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import time
 from pathlib import Path
 from typing import Callable
@@ -68,7 +69,7 @@ class Run:
                  lower: Controller | None = None):
         self.out = Path(out)
         if resume:
-            cfg, lower = self._reopen(cfg)
+            cfg, lower = self._reopen(cfg, lower)
         else:
             self._create(cfg, lower)
         self.cfg, self.lower = cfg, lower
@@ -101,11 +102,11 @@ class Run:
             save_controller(self.out / "lower.json", lower)
         config_mod.save_config(cfg, self.out / "config.toml")
 
-    def _reopen(self, cfg: dict) -> tuple[dict, Controller | None]:
+    def _reopen(self, cfg: dict, lower: Controller | None) -> tuple[dict, Controller | None]:
         path = self.out / "config.toml"
-        if not path.exists():
-            raise RunError(f"{self.out}: no run to resume (no config.toml); start it without "
-                           f"--resume")
+        if not path.exists():  # nothing to resume yet: start the run (resume-or-start)
+            self._create(cfg, lower)
+            return cfg, lower
         saved = config_mod.loads_config(path.read_text(), str(path))
         want = {**cfg, "ga": {**cfg["ga"], "generations": saved["ga"]["generations"]}}
         if want != saved:
@@ -199,12 +200,40 @@ class Run:
             self.timings.append({"generation": g, "seconds": round(time.perf_counter() - t0, 3)})
             self._save_checkpoint()
             self._write_derived()
+            every = self.cfg["episodes"]["every"]
+            if self.finished or (every and (g + 1) % every == 0):
+                self.log_episodes()
             if progress is not None:
                 progress(row)
 
     @property
     def finished(self) -> bool:
         return self.state.generation >= self.generations
+
+    def log_episodes(self) -> list[Path]:
+        """MCAP logs of the best individual's trials of the last evaluated generation, with
+        the very seeds it was scored on, in ``episodes/``."""
+        from replay.commands import log_recording
+        from replay.episode import TrialSpec, run_trial
+        ctrl = self.best_controller()
+        g, i = ctrl.provenance["generation"], ctrl.provenance["individual"]
+        folder = self.out / "episodes"
+        folder.mkdir(exist_ok=True)
+        paths = []
+        for epoch in range(self.task.n_epochs):
+            for trial in range(self.task.trials):
+                spec = TrialSpec(
+                    experiment=self.kind, maze=self.cfg["maze"]["name"],
+                    drive=self.cfg["sim"]["drive"], steps=self.task.steps,
+                    seed=[self.cfg["ga"]["seed"], EVOLVE, g, i, epoch, trial],
+                    heading_deg=math.degrees(float(self.task.heading(trial))),
+                    epoch=epoch if self.kind == "tmaze" else None,
+                    task_set=epoch if self.kind == "eight-goal" else None)
+                name = (f"gen{g:04d}_{'left' if epoch == 0 else 'right'}" if self.kind == "tmaze"
+                        else f"gen{g:04d}_set{epoch:02d}") + f"_trial{trial}.mcap"
+                rec = run_trial(self.cfg, ctrl, spec)
+                paths.append(log_recording(folder / name, spec, self.cfg, ctrl, rec))
+        return paths
 
     # ------------------------------------------------------------------ post-evaluation
     def post_evaluate(self) -> dict:

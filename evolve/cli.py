@@ -68,6 +68,11 @@ def _cmd_evolve(args) -> int:
     return evolve_command(args)
 
 
+def _cmd_analyze(args) -> int:
+    from evolve.commands import analyze_command
+    return analyze_command(args)
+
+
 def _cmd_render(args) -> int:
     from replay.commands import render_command
     return render_command(args)
@@ -125,6 +130,20 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_evolve)
 
+    a = sub.add_parser("analyze", help="the paper's analyses: Figures 3, 5, 6")
+    a.add_argument("analysis", choices=("control-phase", "task-phase", "retention"))
+    a.add_argument("run", metavar="RUN_DIR")
+    a.add_argument("--grid", type=int, default=21, help="cells per side (default 21)")
+    a.add_argument("--range", default="-10,10", help="task-phase: gamma_task(0) range LO,HI")
+    a.add_argument("--trials", type=int, default=5, help="retention: trials per set and maze")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--out", metavar="FILE.png", help="figure (default RUN_DIR/figN.png)")
+    a.add_argument("--json", metavar="FILE", help="numbers (default RUN_DIR/<analysis>.json)")
+    a.add_argument("--workers", type=int)
+    a.add_argument("--scheduler", metavar="ADDR")
+    a.add_argument("--quiet", action="store_true")
+    a.set_defaults(func=_cmd_analyze)
+
     r = sub.add_parser("render", help="run one trial of a controller; write a log and/or video")
     r.add_argument("source", metavar="RUN_DIR|CONTROLLER.json")
     r.add_argument("--maze", choices=("tmaze", "eight-goal", "enlarged", "depth4"))
@@ -157,8 +176,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+NEGATIVE_VALUED = ("--range", "--gamma")  # take values such as -10,10 that look like options
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in NEGATIVE_VALUED and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
+        argv = _join_negative_values(sys.argv[1:] if argv is None else list(argv))
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (UsageError, maze.MazeError, ValueError, FileNotFoundError, RuntimeError) as e:

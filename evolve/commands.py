@@ -68,3 +68,102 @@ def _report_post(summary: dict, out: Path) -> None:
         print(f"  goals found {summary['goals_found']}, stable goals {summary['stable_goals']} "
               f"({', '.join(summary['stable']) or 'none'})")
     print(f"  post-evaluation written to {out / 'post_eval.json'}")
+
+
+def analyze_command(args) -> int:
+    """``khepera analyze control-phase|task-phase|retention RUN_DIR``: sweep, draw, write JSON."""
+    import json
+
+    from evolve import analysis
+    from khepera_mj.files import atomic_write_text
+    from replay import plots
+    from replay.commands import load_run_controller
+    from evolve.run import RunError
+
+    controller, cfg, folder = load_run_controller(args.run)
+    base = folder or Path(args.run).parent
+    lower_path = base / "lower.json"
+    lower = resolve_lower(lower_path) if lower_path.exists() else None
+    want = {"control-phase": "tmaze", "task-phase": "eight-goal", "retention": "eight-goal"}
+    if controller.experiment != want[args.analysis]:
+        raise RunError(f"{args.run}: {args.analysis} needs a {want[args.analysis]} run, this is a "
+                       f"{controller.experiment} one")
+    desc = None if args.quiet else args.analysis
+    pool = make_pool(args.workers, args.scheduler)
+    try:
+        if args.analysis == "control-phase":
+            result = analysis.control_phase(pool, cfg, controller, grid=args.grid, seed=args.seed,
+                                            progress=desc)
+            draw, name = plots.plot_control_phase, "fig3"
+            t0, t1 = result["threshold_c0"], result["threshold_c1"]
+            summary = (f"left {result['counts']['L']}, right {result['counts']['R']}, collision "
+                       f"{result['counts']['C']}; left/right threshold on control neuron 0: "
+                       f"{_fmt(t0)}; on control neuron 1: {_fmt(t1)}")
+        elif args.analysis == "task-phase":
+            lo, hi = _span(args.range)
+            result = analysis.task_phase(pool, cfg, controller, lower, grid=args.grid,
+                                         span=(lo, hi), seed=args.seed, progress=desc)
+            draw, name = plots.plot_task_phase, "fig5"
+            summary = "; ".join(f"{k.replace('_', ' ')} {v['observed']:.3f} (shuffled "
+                                f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
+                                for k, v in result["order"].items())
+        else:
+            post = base / "post_eval.json"
+            if not post.exists():
+                raise RunError(f"{post}: missing; run khepera evolve ... --post-eval-only first")
+            sets = [s["set"] for s in json.loads(post.read_text())["sets"] if s["stable"]]
+            if not sets:
+                raise RunError(f"{post}: the controller has no stable task set to test")
+            result = analysis.retention(pool, cfg, controller, lower, sets, trials=args.trials,
+                                        seed=args.seed, progress=desc)
+            result["figure6"] = _figure6(cfg, controller, result, base, args)
+            draw, name = None, "fig6"
+            summary = (f"{result['retained']} of {result['of']} stable sets reach the same goal "
+                       f"in the enlarged maze: " + ", ".join(
+                           f"{r['original']}->{r['enlarged']}" for r in result["sets"]))
+    finally:
+        pool.close()
+    out = Path(args.out) if args.out else base / f"{name}.png"
+    if draw is not None:
+        draw(result, out)
+    js = Path(args.json) if args.json else base / f"{args.analysis.replace('-', '_')}.json"
+    atomic_write_text(js, json.dumps(result, indent=1) + "\n")
+    print(f"{args.analysis}: {summary}")
+    print(f"  wrote {out} and {js}")
+    return 0
+
+
+def _fmt(t: dict) -> str:
+    if t["threshold"] is None:
+        return "no switch"
+    return (f"{t['threshold']:.2f} ({t['below']} below it, {t['lines_with_switch']} of "
+            f"{t['lines']} lines switch)")
+
+
+def _span(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise config_mod.ConfigError(f"--range {text!r}: expected LO,HI such as -10,10") from None
+    if not lo < hi:
+        raise config_mod.ConfigError(f"--range {text!r}: expected LO < HI")
+    return lo, hi
+
+
+def _figure6(cfg, controller, result, base: Path, args) -> dict:
+    """Figure 6: the Fig. 4 traces in the enlarged maze for one set whose sequence changed."""
+    from replay.commands import log_recording
+    from replay.episode import TrialSpec, default_seed, run_trial
+    from replay.log import read_log
+    from replay.plots import plot_episode
+    changed = [r for r in result["sets"] if not r["retained"]] or result["sets"]
+    row = changed[0]
+    spec = TrialSpec(experiment="eight-goal", maze="enlarged", drive=cfg["sim"]["drive"],
+                     steps=2000, seed=default_seed(args.seed), task_set=row["set"])
+    rec = run_trial(cfg, controller, spec)
+    log_path = base / "fig6_enlarged.mcap"
+    log_recording(log_path, spec, cfg, controller, rec)
+    out = Path(args.out) if args.out else base / "fig6.png"
+    plot_episode(read_log(log_path), out)
+    return {"set": row["set"], "original": row["original"], "enlarged": rec.result["turns"],
+            "log": str(log_path)}

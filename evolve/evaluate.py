@@ -162,5 +162,13 @@ def run_chunk(context: dict, genomes: np.ndarray, trials: Trials) -> dict:
     return evaluator_for(context).run_genomes(genomes, trials)
 
 
+def run_params(context: dict, params: dict, trials: Trials, controller_args: dict,
+               headings: np.ndarray | None = None) -> dict:
+    """Worker entry point for analyses: trials of given parameters (stacked per trial) with
+    explicit controller arguments (clamps, gamma_task0)."""
+    return evaluator_for(context).run(params, trials, controller_args=controller_args,
+                                      headings=headings)
+
+
 def concat_results(parts: list[dict]) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Sequence
 
@@ -20,8 +20,13 @@ class SerialPool:
 
     name = "serial"
 
-    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
-        return [fn(*args) for args in calls]
+    def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
+        out = []
+        for args in calls:
+            out.append(fn(*args))
+            if progress is not None:
+                progress(1)
+        return out
 
     def close(self) -> None:
         pass
@@ -44,10 +49,13 @@ class LocalPool:
             self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx)
         return self._pool
 
-    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+    def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
         for attempt in range(self.retries + 1):
             try:
                 futures = [self._executor().submit(fn, *args) for args in calls]
+                if progress is not None:
+                    for _ in as_completed(futures):
+                        progress(1)
                 return [f.result() for f in futures]
             except BrokenProcessPool:
                 self._pool.shutdown(wait=False, cancel_futures=True)
@@ -78,11 +86,15 @@ class DaskPool:
         else:
             self.client = Client(scheduler, timeout="20s")
 
-    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+    def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
+        from distributed import as_completed as dask_completed
         from distributed.scheduler import KilledWorker
         futures = [self.client.submit(fn, *args, pure=False, retries=self.retries)
                    for args in calls]
         try:
+            if progress is not None:
+                for _ in dask_completed(futures):
+                    progress(1)
             return self.client.gather(futures)
         except KilledWorker as e:
             raise WorkerLost(f"Dask workers kept dying on one task ({e}); the run folder is "

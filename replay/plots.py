@@ -103,3 +103,80 @@ def plot_episode(log, path: str | Path) -> Path:
     bottom.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+TURN_COLOURS = {"L": "black", "R": "white", "C": "0.55", "-": "lightsteelblue"}
+
+
+def plot_control_phase(result: dict, path: str | Path) -> Path:
+    """Figure 3: turn direction over the clamped activities of control neurons 1 (x) and 0 (y);
+    black = left, white = right, grey = collision, blue = no turn."""
+    import numpy as np
+    from matplotlib.colors import ListedColormap
+    values = np.array(result["values"])
+    labels = np.array(result["labels"])
+    keys = list(TURN_COLOURS)
+    idx = np.vectorize(keys.index)(labels)
+    step = values[1] - values[0] if len(values) > 1 else 1.0
+    ext = (values[0] - step / 2, values[-1] + step / 2)
+    fig, ax = plt.subplots(figsize=(5.2, 5))
+    ax.imshow(idx, origin="lower", cmap=ListedColormap([TURN_COLOURS[k] for k in keys]),
+              vmin=-0.5, vmax=len(keys) - 0.5, extent=(*ext, *ext), interpolation="nearest")
+    ax.set_xlabel("control neuron 1 activity")
+    ax.set_ylabel("control neuron 0 activity")
+    for key, line in (("threshold_c0", ax.axhline), ("threshold_c1", ax.axvline)):
+        t = result[key]  # the left/right boundary along a neuron that switches in most lines
+        if t["threshold"] is not None and t["lines_with_switch"] > t["lines"] / 2:
+            line(t["threshold"], color="tab:red", ls="--", lw=1)
+    c = result["counts"]
+    ax.set_title(f"Fig. 3: left {c['L']}, right {c['R']}, collision {c['C']}, none {c['-']}",
+                 fontsize=10)
+    from matplotlib.patches import Patch
+    ax.legend(handles=[Patch(facecolor=TURN_COLOURS[k], edgecolor="k", label=n) for k, n in
+                       (("L", "left"), ("R", "right"), ("C", "collision"), ("-", "no turn"))],
+              loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_task_phase(result: dict, path: str | Path) -> Path:
+    """Figure 5: the turn sequence over gamma_task(0) (x: task neuron 1, y: task neuron 0),
+    with boundaries between cells of different first (thick), second (solid) and third
+    (dashed) turns."""
+    import numpy as np
+    values = np.array(result["values"])
+    labels = np.array(result["labels"])
+    n = len(values)
+    seqs = sorted({s for s in labels.ravel() if s not in ("C", "-")})
+    palette = plt.get_cmap("tab10")
+    colours = {s: palette(i % 10) for i, s in enumerate(seqs)}
+    colours.update({"C": (0.55, 0.55, 0.55, 1.0), "-": (0.85, 0.88, 0.95, 1.0)})
+    img = np.array([[colours.get(s, (1, 1, 1, 1)) for s in row] for row in labels])
+    fig, ax = plt.subplots(figsize=(7.5, 7))
+    ax.imshow(img, origin="lower", extent=(-0.5, n - 0.5, -0.5, n - 0.5), interpolation="nearest")
+    if n <= 25:
+        for i in range(n):
+            for j in range(n):
+                ax.text(j, i, labels[i, j], ha="center", va="center", fontsize=5.5)
+
+    def prefix(s, k):
+        return s[:k] if len(s) >= k and s != "C" else s
+
+    styles = {1: dict(lw=2.6, ls="-"), 2: dict(lw=1.2, ls="-"), 3: dict(lw=0.8, ls="--")}
+    for k in (3, 2, 1):  # thick lines last, on top
+        for i in range(n):
+            for j in range(n):
+                if i + 1 < n and prefix(labels[i, j], k) != prefix(labels[i + 1, j], k):
+                    ax.plot([j - 0.5, j + 0.5], [i + 0.5, i + 0.5], color="k", **styles[k])
+                if j + 1 < n and prefix(labels[i, j], k) != prefix(labels[i, j + 1], k):
+                    ax.plot([j + 0.5, j + 0.5], [i - 0.5, i + 0.5], color="k", **styles[k])
+    ticks = np.linspace(0, n - 1, 5)
+    ax.set_xticks(ticks, [f"{values[int(round(t))]:.0f}" for t in ticks])
+    ax.set_yticks(ticks, [f"{values[int(round(t))]:.0f}" for t in ticks])
+    ax.set_xlabel("initial state of task neuron 1, γ_task1(0)")
+    ax.set_ylabel("initial state of task neuron 0, γ_task0(0)")
+    o = result["order"]
+    ax.set_title("Fig. 5: neighbours sharing first / two / three turns: "
+                 + " / ".join(f"{o[k]['observed']:.2f}" for k in o)
+                 + "\n(shuffled: " + " / ".join(f"{o[k]['shuffled_mean']:.2f}" for k in o) + ")",
+                 fontsize=9)
+    return save_figure(fig, path)

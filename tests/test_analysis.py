@@ -1,0 +1,63 @@
+"""The analyses on tiny grids, through the real command, on runs made by `khepera evolve`."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from evolve.analysis import topological_order
+
+
+def khepera(*args, check=True):
+    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
+                       capture_output=True, text=True)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    t, e = root / "t", root / "e"
+    khepera("evolve", "smoke", "--generations", 1, "--workers", 1, "--quiet", "--out", t)
+    khepera("evolve", "eight-goal", "--lower", t, "--generations", 1, "--population", 4,
+            "--workers", 2, "--quiet", "--out", e)
+    return t, e
+
+
+def test_control_phase_on_a_tiny_grid(runs, tmp_path):
+    t, _ = runs
+    out, js = tmp_path / "f3.png", tmp_path / "f3.json"
+    r = khepera("analyze", "control-phase", t, "--grid", 3, "--out", out, "--json", js,
+                "--workers", 2, "--quiet")
+    assert "threshold on control neuron 0" in r.stdout and out.exists()
+    result = json.loads(js.read_text())
+    labels = np.array(result["labels"])
+    assert labels.shape == (3, 3) and set(labels.ravel()) <= {"L", "R", "C", "-"}
+    assert sum(result["counts"].values()) == 9
+
+
+def test_task_phase_on_a_tiny_grid(runs, tmp_path):
+    _, e = runs
+    js = tmp_path / "f5.json"
+    khepera("analyze", "task-phase", e, "--grid", 3, "--range", "-5,5", "--json", js,
+            "--workers", 1, "--quiet")
+    result = json.loads(js.read_text())
+    assert result["values"] == [-5.0, 0.0, 5.0]
+    assert set(result["order"]) == {"first_turn", "first_two_turns", "all_three_turns"}
+    assert (e / "fig5.png").exists()
+
+
+def test_wrong_run_kind_is_refused(runs):
+    t, e = runs
+    r = khepera("analyze", "task-phase", t, "--grid", 3, check=False)
+    assert r.returncode == 2 and "eight-goal" in r.stderr
+
+
+def test_topological_order_sees_clusters():
+    lab = np.array([["LLL", "LLR", "RLL", "RRR"]] * 4).T.repeat(2, axis=0).repeat(2, axis=1)
+    o = topological_order(lab, np.random.default_rng(0), shuffles=50)
+    assert o["first_turn"]["observed"] > o["first_turn"]["shuffled_mean"] + 0.2
+    assert o["all_three_turns"]["observed"] > o["all_three_turns"]["shuffled_mean"]

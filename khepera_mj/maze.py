@@ -294,7 +294,9 @@ def build_scene(layout: MazeLayout, drive: str = "planar", *, timestep: float | 
     spec = mujoco.MjSpec()
     spec.modelname = f"{p.name}_{drive}"
     bot = robot.load_spec(drive)
-    spec.option.timestep = timestep if timestep is not None else bot.option.timestep
+    if timestep is not None:
+        bot.option.timestep = timestep
+    spec.option.timestep = bot.option.timestep
     spec.option.integrator = bot.option.integrator
     spec.option.solver = bot.option.solver
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
@@ -327,7 +329,8 @@ def build_scene(layout: MazeLayout, drive: str = "planar", *, timestep: float | 
         maze.add_geom(name=f"wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
                       pos=[(x0 + x1) / 2, (y0 + y1) / 2, p.wall_height / 2],
                       size=[(x1 - x0) / 2, (y1 - y0) / 2, p.wall_height / 2],
-                      rgba=[0.55, 0.42, 0.3, 1], contype=WALL_BIT, conaffinity=WALL_BIT)
+                      rgba=[0.55, 0.42, 0.3, 1], contype=WALL_BIT, conaffinity=WALL_BIT,
+                      solref=[0.016, 1], solimp=[0.95, 0.99, 0.001, 0.5, 2])  # as the chassis
     for g in layout.goals:
         x0, y0, x1, y1 = g.rect
         maze.add_geom(name=f"goal_{g.label}", type=mujoco.mjtGeom.mjGEOM_BOX,

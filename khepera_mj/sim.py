@@ -40,6 +40,7 @@ from khepera_mj.sensors import IRModel
 
 N_IR = robot.N_IR
 MAX_UNITS = 127  # hardware limit of a Khepera speed command
+SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ class Simulator:
         self.batch = Batch(scene.model, nsim=n, nthread=nthread)
         self._qpos, self._ctrl = self.batch.bind("qpos"), self.batch.bind("ctrl")
         self._sensordata = self.batch.bind("sensordata")
+        self._flags = self.batch.expand("opt.disableflags")
         self._key = scene.model.key("start").id
         segs = self.layout.segments
         self._parent = np.array([s.parent for s in segs])
@@ -186,16 +188,23 @@ class Simulator:
         self._ctrl[:, :2] = self.applied
         self.t += 1
         self.events = []
-        if act.all():
-            self.batch.step(nstep=self.nsub)
-        elif act.any():
-            self.batch.step(ids=np.flatnonzero(act), nstep=self.nsub)
+        if act.any():
+            self._physics(None if act.all() else np.flatnonzero(act))
         self._read_state()
         self._update_events(act)
         if self.t == self._horizon:
             for i in np.flatnonzero(self.active):
                 self._end(i)
         return self.ir
+
+    def _physics(self, ids) -> None:
+        """One control step of physics. Sensors are needed once per control step, so they are
+        computed only in the last substep (the rangefinders cost about a fifth of a step)."""
+        if self.nsub > 1:
+            self._flags |= SENSOR_OFF
+            self.batch.step(ids=ids, nstep=self.nsub - 1)
+            self._flags &= ~SENSOR_OFF
+        self.batch.step(ids=ids, nstep=1)
 
     def _read_state(self) -> None:
         self.qpos = self._qpos.copy()

@@ -20,7 +20,7 @@
           <geom contype="0" conaffinity="0" group="2" density="0"/>
         </default>
         <default class="robot/collision">
-          <geom contype="2" conaffinity="2" group="3" density="0"/>
+          <geom contype="2" conaffinity="2" group="3" solref="0.016" solimp="0.95 0.99" density="0"/>
         </default>
         <default class="robot/ir">
           <site size="0.002 0.003 0.001" type="box" group="4" rgba="0.9 0.1 0.1 1"/>
@@ -39,38 +39,38 @@
     <camera name="top" pos="0 0.985 5.33541"/>
     <light name="sun" castshadow="false" pos="0 0.985 3" diffuse="0.5 0.5 0.5" type="directional"/>
     <body name="maze">
-      <geom name="wall0" size="0.005 0.08 0.025" pos="-2.105 0 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall1" size="0.005 0.08 0.025" pos="-2.105 2 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall2" size="0.605 0.005 0.025" pos="-1.495 -0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall3" size="0.265 0.005 0.025" pos="-1.835 0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall4" size="0.265 0.005 0.025" pos="-1.835 1.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall5" size="0.605 0.005 0.025" pos="-1.495 2.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall6" size="0.005 0.92 0.025" pos="-1.575 1 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall7" size="0.005 0.43 0.025" pos="-1.425 0.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall8" size="0.005 0.43 0.025" pos="-1.425 1.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall9" size="0.265 0.005 0.025" pos="-1.155 0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall10" size="0.675 0.005 0.025" pos="-0.745 0.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall11" size="1.425 0.005 0.025" pos="0.005 1.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall12" size="0.265 0.005 0.025" pos="-1.155 1.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall13" size="0.005 0.07 0.025" pos="-0.895 0 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall14" size="0.005 0.07 0.025" pos="-0.895 2 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall15" size="0.005 0.515 0.025" pos="-0.075 0.405 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall16" size="0.075 0.005 0.025" pos="0.005 -0.105 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall17" size="0.005 0.515 0.025" pos="0.075 0.415 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall18" size="0.675 0.005 0.025" pos="0.755 0.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall19" size="0.005 0.08 0.025" pos="0.895 0 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall20" size="0.005 0.08 0.025" pos="0.895 2 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall21" size="0.605 0.005 0.025" pos="1.505 -0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall22" size="0.265 0.005 0.025" pos="1.165 0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall23" size="0.265 0.005 0.025" pos="1.165 1.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall24" size="0.605 0.005 0.025" pos="1.505 2.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall25" size="0.005 0.42 0.025" pos="1.425 0.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall26" size="0.005 0.42 0.025" pos="1.425 1.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall27" size="0.005 0.93 0.025" pos="1.575 1 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall28" size="0.265 0.005 0.025" pos="1.845 0.075 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall29" size="0.265 0.005 0.025" pos="1.845 1.925 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall30" size="0.005 0.07 0.025" pos="2.105 0 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall31" size="0.005 0.07 0.025" pos="2.105 2 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall0" size="0.005 0.08 0.025" pos="-2.105 0 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall1" size="0.005 0.08 0.025" pos="-2.105 2 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall2" size="0.605 0.005 0.025" pos="-1.495 -0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall3" size="0.265 0.005 0.025" pos="-1.835 0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall4" size="0.265 0.005 0.025" pos="-1.835 1.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall5" size="0.605 0.005 0.025" pos="-1.495 2.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall6" size="0.005 0.92 0.025" pos="-1.575 1 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall7" size="0.005 0.43 0.025" pos="-1.425 0.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall8" size="0.005 0.43 0.025" pos="-1.425 1.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall9" size="0.265 0.005 0.025" pos="-1.155 0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall10" size="0.675 0.005 0.025" pos="-0.745 0.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall11" size="1.425 0.005 0.025" pos="0.005 1.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall12" size="0.265 0.005 0.025" pos="-1.155 1.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall13" size="0.005 0.07 0.025" pos="-0.895 0 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall14" size="0.005 0.07 0.025" pos="-0.895 2 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall15" size="0.005 0.515 0.025" pos="-0.075 0.405 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall16" size="0.075 0.005 0.025" pos="0.005 -0.105 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall17" size="0.005 0.515 0.025" pos="0.075 0.415 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall18" size="0.675 0.005 0.025" pos="0.755 0.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall19" size="0.005 0.08 0.025" pos="0.895 0 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall20" size="0.005 0.08 0.025" pos="0.895 2 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall21" size="0.605 0.005 0.025" pos="1.505 -0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall22" size="0.265 0.005 0.025" pos="1.165 0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall23" size="0.265 0.005 0.025" pos="1.165 1.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall24" size="0.605 0.005 0.025" pos="1.505 2.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall25" size="0.005 0.42 0.025" pos="1.425 0.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall26" size="0.005 0.42 0.025" pos="1.425 1.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall27" size="0.005 0.93 0.025" pos="1.575 1 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall28" size="0.265 0.005 0.025" pos="1.845 0.075 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall29" size="0.265 0.005 0.025" pos="1.845 1.925 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall30" size="0.005 0.07 0.025" pos="2.105 0 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall31" size="0.005 0.07 0.025" pos="2.105 2 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
       <geom name="goal_LLL" size="0.075 0.07 0.0005" pos="-0.975 0 0.0005" type="box" contype="0" conaffinity="0" group="1" rgba="0.95 0.8 0.1 0.6"/>
       <geom name="goal_LLR" size="0.075 0.07 0.0005" pos="-2.025 0 0.0005" type="box" contype="0" conaffinity="0" group="1" rgba="0.95 0.8 0.1 0.6"/>
       <geom name="goal_LRL" size="0.075 0.07 0.0005" pos="-2.025 2 0.0005" type="box" contype="0" conaffinity="0" group="1" rgba="0.95 0.8 0.1 0.6"/>

@@ -20,7 +20,7 @@
           <geom contype="0" conaffinity="0" group="2" density="0"/>
         </default>
         <default class="robot/collision">
-          <geom contype="2" conaffinity="2" group="3" density="0"/>
+          <geom contype="2" conaffinity="2" group="3" solref="0.016" solimp="0.95 0.99" density="0"/>
         </default>
         <default class="robot/ir">
           <site size="0.002 0.003 0.001" type="box" group="4" rgba="0.9 0.1 0.1 1"/>
@@ -39,14 +39,14 @@
     <camera name="top" pos="0 0.235 1.47267"/>
     <light name="sun" castshadow="false" pos="0 0.235 3" diffuse="0.5 0.5 0.5" type="directional"/>
     <body name="maze">
-      <geom name="wall0" size="0.005 0.08 0.025" pos="-0.505 0.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall1" size="0.215 0.005 0.025" pos="-0.285 0.425 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall2" size="0.505 0.005 0.025" pos="0.005 0.575 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall3" size="0.005 0.265 0.025" pos="-0.075 0.155 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall4" size="0.075 0.005 0.025" pos="0.005 -0.105 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall5" size="0.005 0.265 0.025" pos="0.075 0.165 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall6" size="0.215 0.005 0.025" pos="0.295 0.425 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
-      <geom name="wall7" size="0.005 0.07 0.025" pos="0.505 0.5 0.025" type="box" contype="2" conaffinity="2" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall0" size="0.005 0.08 0.025" pos="-0.505 0.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall1" size="0.215 0.005 0.025" pos="-0.285 0.425 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall2" size="0.505 0.005 0.025" pos="0.005 0.575 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall3" size="0.005 0.265 0.025" pos="-0.075 0.155 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall4" size="0.075 0.005 0.025" pos="0.005 -0.105 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall5" size="0.005 0.265 0.025" pos="0.075 0.165 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall6" size="0.215 0.005 0.025" pos="0.295 0.425 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
+      <geom name="wall7" size="0.005 0.07 0.025" pos="0.505 0.5 0.025" type="box" contype="2" conaffinity="2" solref="0.016" solimp="0.95 0.99" rgba="0.55 0.42 0.3 1"/>
       <geom name="goal_L" size="0.075 0.07 0.0005" pos="-0.425 0.5 0.0005" type="box" contype="0" conaffinity="0" group="1" rgba="0.95 0.8 0.1 0.6"/>
       <geom name="goal_R" size="0.075 0.07 0.0005" pos="0.425 0.5 0.0005" type="box" contype="0" conaffinity="0" group="1" rgba="0.95 0.8 0.1 0.6"/>
     </body>

@@ -8,7 +8,11 @@ import os
 import sys
 from pathlib import Path
 
-from khepera_mj import maze, robot
+# Off-screen rendering needs a GL back end chosen before mujoco is imported; EGL works headless
+# (set MUJOCO_GL=osmesa, or glfw on a desktop, to choose another).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from khepera_mj import maze, robot  # noqa: E402
 
 STANDARD_SCENES = ("tmaze", "eight-goal", "enlarged")
 

@@ -141,3 +141,42 @@ def test_evolve_logs_the_scored_episodes(tmp_path):
     scores = [read_log(p).result["score"] for p in logs]
     best = float((run / "history.csv").read_text().splitlines()[-1].split(",")[1])
     assert np.mean(scores) == pytest.approx(best, abs=1e-12)
+
+
+def test_replay_video_from_the_log_alone(logged, controller, tmp_path):
+    import av
+    import mujoco
+    from khepera_mj.sim import make_scene
+    from replay.video import FrameRenderer
+    out = tmp_path / "replay.mp4"
+    khepera("replay", logged, "--video", out, "--size", "320x240", "--quiet")
+    with av.open(str(out)) as f:
+        stream = f.streams.video[0]
+        assert stream.codec_context.name == "h264"
+        frames = [fr.to_ndarray(format="rgb24") for fr in f.decode(stream)]
+    assert len(frames) == 121 and frames[0].shape == (240, 320, 3)
+    assert frames[0].std() > 20 and np.abs(frames[-1].astype(int) - frames[0]).mean() > 0.05
+    # a frame rendered from the log equals the frame rendered live at the same step
+    _, ctrl, cfg = controller
+    log = read_log(logged)
+    rec = run_trial(cfg, ctrl, TrialSpec.from_dict(log.spec))
+    logged_model = mujoco.MjModel.from_xml_string(log.attachments["scene.xml"])
+    live_model = make_scene("tmaze", "planar").model
+    k = 80
+    with FrameRenderer(logged_model, 320, 240, trail=False) as a, \
+            FrameRenderer(live_model, 320, 240, trail=False) as b:
+        from_log = a.render(log.qpos()[k])
+        live = b.render(rec.qpos[k - 1])
+    assert np.abs(from_log.astype(float) - live).mean() < 1.0
+
+
+def test_render_writes_a_video(controller, tmp_path):
+    import av
+    out = tmp_path / "live.mp4"
+    r = khepera("render", controller[0], "--steps", 40, "--video", out, "--camera", "follow",
+                "--quiet")
+    assert "wrote" in r.stdout
+    with av.open(str(out)) as f:
+        assert sum(1 for _ in f.decode(video=0)) == 41
+    r = khepera("render", controller[0], "--steps", 40, check=False)
+    assert r.returncode == 2 and "--log" in r.stderr

@@ -77,6 +77,11 @@ def _cmd_analyze(args) -> int:
     return analyze_command(args)
 
 
+def _cmd_bench(args) -> int:
+    from evolve.bench import bench_command
+    return bench_command(args)
+
+
 def _cmd_render(args) -> int:
     from replay.commands import render_command
     return render_command(args)
@@ -147,6 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--scheduler", metavar="ADDR")
     a.add_argument("--quiet", action="store_true")
     a.set_defaults(func=_cmd_analyze)
+
+    b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")
+    b.add_argument("--quick", action="store_true", help="fewer, shorter repetitions (< 2 min)")
+    b.add_argument("--json", metavar="FILE", help="write every figure under stable keys")
+    b.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=_cmd_bench)
 
     r = sub.add_parser("render", help="run one trial of a controller; write a log and/or video")
     r.add_argument("source", metavar="RUN_DIR|CONTROLLER.json")

@@ -13,6 +13,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from khepera_mj import maze, robot  # noqa: E402
+from evolve.pool import WorkerError  # noqa: E402
 
 STANDARD_SCENES = ("tmaze", "eight-goal", "enlarged")
 
@@ -212,6 +213,9 @@ def main(argv: list[str] | None = None) -> int:
         argv = _join_negative_values(sys.argv[1:] if argv is None else list(argv))
         args = build_parser().parse_args(argv)
         return args.func(args)
+    except WorkerError as e:  # a bug or a fault in a worker: its traceback, exit 1
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     except (UsageError, maze.MazeError, ValueError, FileNotFoundError, RuntimeError) as e:
         if os.environ.get("KHEPERA_DEBUG"):
             raise

@@ -1,13 +1,14 @@
 """``khepera evolve``: resolve the config from the command line, run, post-evaluate, report."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 from tqdm import tqdm
 
 from evolve import config as config_mod
-from evolve.pool import make_pool
+from evolve.pool import check_memory, make_pool, worker_memory_mb
 from evolve.run import Run, resolve_lower, run_name
 
 
@@ -30,12 +31,17 @@ def evolve_command(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise config_mod.ConfigError(f"--workers {args.workers}: expected an integer >= 1")
     out = Path(args.out) if args.out else Path("runs") / run_name(cfg)
+    workers = args.workers or os.cpu_count() or 1
+    per_worker = worker_memory_mb(cfg["eval"]["batch_size"], cfg["fitness"]["steps"])
+    memory_note = check_memory(workers if not args.scheduler else 1, per_worker)
     lower = resolve_lower(args.lower) if args.lower else None
     run = Run(cfg, out, resume=args.resume or args.post_eval_only, lower=lower)
     if args.post_eval_only:
         _report_post(run.post_evaluate(), out)
         return 0
     if not run.finished:
+        if not args.quiet:
+            print(f"{out}: {memory_note}", file=sys.stderr)
         pool = make_pool(args.workers, args.scheduler)
         bar = tqdm(total=run.generations, initial=run.state.generation, unit="gen",
                    desc=run_name(run.cfg), disable=args.quiet, file=sys.stderr, dynamic_ncols=True)

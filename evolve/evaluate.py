@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import signal
 from dataclasses import dataclass
 import numpy as np
 
@@ -103,6 +105,7 @@ class Evaluator:
                                    bits_per_param=g["bits_per_param"], ranges=ranges,
                                    n_task_sets=cfg["fitness"].get("task_sets", 12))
         self._sims: dict[int, Simulator] = {}
+        self.nan_fault: tuple[int, int] | None = None  # see injected_fault
 
     def simulator(self, n: int) -> Simulator:
         if n not in self._sims:
@@ -127,8 +130,11 @@ class Evaluator:
         acc = self.task.begin(trials.epoch)
         if recorder is not None:
             recorder.start(sim, ctrl)
-        for _ in range(self.steps):
+        fault, self.nan_fault = self.nan_fault, None
+        for k in range(self.steps):
             ir_in = ir
+            if fault is not None and k == fault[1]:
+                sim.batch.bind("qpos")[fault[0], 0] = np.nan
             ir = sim.step(ctrl.step(ir))
             self.task.on_step(sim, acc)
             if recorder is not None:
@@ -159,7 +165,36 @@ def evaluator_for(context: dict) -> Evaluator:
 
 def run_chunk(context: dict, genomes: np.ndarray, trials: Trials) -> dict:
     """Worker entry point: evaluate one chunk of trials (genomes: the rows it refers to)."""
-    return evaluator_for(context).run_genomes(genomes, trials)
+    ev = evaluator_for(context)
+    ev.nan_fault = injected_fault(trials)
+    return ev.run_genomes(genomes, trials)
+
+
+def injected_fault(trials: Trials):
+    """Faults injected for the reliability tests, named by ``KHEPERA_FAULT`` (unset in normal
+    use): ``die@G`` a worker evaluating generation G kills itself (SIGKILL) every time;
+    ``die-once@G:FILE`` only the first time (FILE marks that it happened); ``raise@G`` raises;
+    ``nan@G:I:E:T:S`` puts NaN into the state of individual I's trial (epoch E, trial T) at step
+    S. Returns (position in the chunk, step) of a NaN fault in this chunk, or None."""
+    spec = os.environ.get("KHEPERA_FAULT", "")
+    if not spec or not len(trials) or trials.seeds[0, 1] != EVOLVE:
+        return None
+    kind, _, arg = spec.partition("@")
+    parts = arg.split(":")
+    if int(parts[0]) != int(trials.seeds[0, 2]):
+        return None
+    if kind == "die" or (kind == "die-once" and not os.path.exists(parts[1])):
+        if kind == "die-once":
+            open(parts[1], "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    if kind == "raise":
+        raise ValueError(f"fault injected by KHEPERA_FAULT={spec}")
+    if kind == "nan":
+        want = np.array([int(v) for v in parts[1:4]])
+        hit = np.flatnonzero((trials.seeds[:, 3:6] == want).all(axis=1))
+        if len(hit):
+            return int(hit[0]), int(parts[4])
+    return None
 
 
 def run_params(context: dict, params: dict, trials: Trials, controller_args: dict,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Sequence
@@ -13,6 +14,46 @@ from typing import Callable, Sequence
 
 class WorkerLost(RuntimeError):
     """Workers kept dying; the run folder stays resumable."""
+
+
+class WorkerError(RuntimeError):
+    """A worker raised; the message carries the worker's traceback."""
+
+    def __init__(self, exc: BaseException):
+        tb = "".join(traceback.format_exception(exc))
+        cause = exc.__cause__  # concurrent.futures keeps the worker's own traceback here
+        if cause is not None and "Traceback" in str(cause):
+            tb = str(cause).strip() + "\n"
+        super().__init__(f"a worker raised {type(exc).__name__}: {exc}\n{tb}")
+
+
+def memory_available_mb() -> float:
+    """MemAvailable from /proc/meminfo (Linux), else physical memory."""
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+
+
+def worker_memory_mb(batch_size: int, steps: int) -> float:
+    """Peak memory one worker needs: about 75 MB measured for Python, MuJoCo and numpy with an
+    80-robot batch (khepera bench), plus the batch's pre-drawn noise and MuJoCo data."""
+    return 90.0 + batch_size * (steps + 1) * 80 / 2**20 + batch_size * 0.05
+
+
+def check_memory(workers: int, per_worker_mb: float) -> str:
+    """A line stating the memory the run needs; refuses more workers than memory holds."""
+    avail = memory_available_mb()
+    need = workers * per_worker_mb
+    if need > avail:
+        raise WorkerLost(f"{workers} workers need about {need:,.0f} MB ({per_worker_mb:.0f} MB "
+                         f"each) but {avail:,.0f} MB is available: use --workers "
+                         f"{max(1, int(avail // per_worker_mb))} or fewer")
+    return (f"{workers} worker{'s' if workers > 1 else ''} x about {per_worker_mb:.0f} MB "
+            f"({avail:,.0f} MB available)")
 
 
 class SerialPool:
@@ -23,7 +64,10 @@ class SerialPool:
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
         out = []
         for args in calls:
-            out.append(fn(*args))
+            try:
+                out.append(fn(*args))
+            except Exception as e:
+                raise WorkerError(e) from e
             if progress is not None:
                 progress(1)
         return out
@@ -57,9 +101,11 @@ class LocalPool:
                     for _ in as_completed(futures):
                         progress(1)
                 return [f.result() for f in futures]
-            except BrokenProcessPool:
+            except BrokenProcessPool:  # a worker died: a fresh pool evaluates it all again
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = None
+            except Exception as e:
+                raise WorkerError(e) from e
         raise WorkerLost(f"a worker process died {self.retries + 1} times in one generation; "
                          f"the run folder is resumable (--resume)")
 
@@ -99,6 +145,8 @@ class DaskPool:
         except KilledWorker as e:
             raise WorkerLost(f"Dask workers kept dying on one task ({e}); the run folder is "
                              f"resumable (--resume)") from None
+        except Exception as e:
+            raise WorkerError(e) from e
 
     def close(self) -> None:
         self.client.close()

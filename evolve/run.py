@@ -22,6 +22,8 @@ import csv
 import io
 import json
 import math
+import os
+import signal
 import time
 from pathlib import Path
 from typing import Callable
@@ -152,7 +154,14 @@ class Run:
         if self.evaluated is not None:
             arrays["evaluated_population"], arrays["evaluated_fitness"] = self.evaluated
         np.savez(buf, **arrays)
-        atomic_write_bytes(self.out / CHECKPOINT, buf.getvalue())
+        data = buf.getvalue()
+        fault = os.environ.get("KHEPERA_FAULT", "")  # reliability tests: die while writing
+        if fault == f"die-in-checkpoint@{self.state.generation - 1}":
+            (self.out / f".{CHECKPOINT}.partial.tmp").write_bytes(data[: len(data) // 2])
+            os.kill(os.getpid(), signal.SIGKILL)
+        atomic_write_bytes(self.out / CHECKPOINT, data)
+        if fault == f"die-after-checkpoint@{self.state.generation - 1}":
+            os.kill(os.getpid(), signal.SIGKILL)
 
     def _write_derived(self) -> None:
         if self.history:

@@ -32,7 +32,7 @@ from typing import Sequence
 
 import mujoco
 import numpy as np
-from mujoco.batch import Batch
+from mujoco.batch import Batch, SimulationError
 
 from khepera_mj import robot
 from khepera_mj.maze import MazeLayout, MazeParams, build_layout, build_scene, named_maze
@@ -116,6 +116,7 @@ class Simulator:
         self._qpos, self._ctrl = self.batch.bind("qpos"), self.batch.bind("ctrl")
         self._sensordata = self.batch.bind("sensordata")
         self._flags = self.batch.expand("opt.disableflags")
+        self._time = self.batch.bind("time")
         self._key = scene.model.key("start").id
         segs = self.layout.segments
         self._parent = np.array([s.parent for s in segs])
@@ -200,11 +201,15 @@ class Simulator:
     def _physics(self, ids) -> None:
         """One control step of physics. Sensors are needed once per control step, so they are
         computed only in the last substep (the rangefinders cost about a fifth of a step)."""
-        if self.nsub > 1:
-            self._flags |= SENSOR_OFF
-            self.batch.step(ids=ids, nstep=self.nsub - 1)
+        try:
+            if self.nsub > 1:
+                self._flags |= SENSOR_OFF
+                self.batch.step(ids=ids, nstep=self.nsub - 1)
+                self._flags &= ~SENSOR_OFF
+            self.batch.step(ids=ids, nstep=1)
+        except SimulationError as e:  # those simulations end as unstable; the others ran on
             self._flags &= ~SENSOR_OFF
-        self.batch.step(ids=ids, nstep=1)
+            self._time[e.ids] = np.nan
 
     def _read_state(self) -> None:
         self.qpos = self._qpos.copy()
@@ -228,8 +233,11 @@ class Simulator:
         self._emit(i, "end", self.goal[i] or "")
 
     def _update_events(self, act: np.ndarray) -> None:
-        bad = act & ~(np.isfinite(self.qpos).all(axis=1)
-                      & (self.batch.warning[:, :, 0].sum(axis=1) == 0))
+        # MuJoCo resets a simulation whose state goes non-finite or huge (clearing its warning
+        # counters), which shows as its clock falling behind the others'
+        behind = np.abs(self._time - self.t * self.config.control_dt) > 1e-6
+        bad = act & (behind | ~np.isfinite(self.qpos).all(axis=1)
+                     | (self.batch.warning[:, :, 0].sum(axis=1) > 0))
         for i in np.flatnonzero(bad):
             self.unstable[i] = True
             self._end(i)

@@ -122,6 +122,8 @@ class Run:
         return cfg, lower
 
     def _load_state(self) -> None:
+        for stale in self.out.glob(".*.tmp"):  # left by a write that was killed midway
+            stale.unlink(missing_ok=True)
         path = self.out / CHECKPOINT
         self.history: list[dict] = []
         self.timings: list[dict] = []

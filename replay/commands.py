@@ -111,11 +111,12 @@ def render_command(args) -> int:
 def info_lines(log) -> list[str]:
     lines = [f"{log.path}: {'complete' if log.complete else 'TRUNCATED'} episode log, "
              f"{log.steps} steps {'recorded' if log.complete else 'recovered'}"]
-    if "spec" in log.metadata:
+    if log.spec:
         spec = log.spec
         lines.append(f"  maze {spec['maze']}, drive {spec['drive']}, trial of {spec['steps']} "
                      f"steps, seed {spec['seed']}, heading {spec['heading_deg']} deg")
-        told = {k: spec[k] for k in ("epoch", "task_set", "gamma", "clamp") if spec[k] is not None}
+        told = {k: spec[k] for k in ("epoch", "task_set", "gamma", "clamp")
+                if spec.get(k) is not None}
         lines.append(f"  experiment {spec['experiment']}, controller told {told or 'nothing'}")
     if "controller.json" in log.attachments:
         try:
@@ -124,10 +125,10 @@ def info_lines(log) -> list[str]:
                 f"{k} {v}" for k, v in prov.items() if k != "lower"))
         except ValueError as e:
             lines.append(f"  controller: unreadable ({e})")
-    events = [m for _, m in log.messages.get("/events", [])]
-    turns = "".join(e["branch"] for e in events if e["kind"] == "junction")
-    goal = next((e["value"] for e in events if e["kind"] == "goal"), None)
-    collisions = sum(e["kind"] == "collision" for e in events)
+    events = [m for _, m in log.messages.get("/events", []) if isinstance(m, dict)]
+    turns = "".join(str(e.get("branch", "?")) for e in events if e.get("kind") == "junction")
+    goal = next((e.get("value") for e in events if e.get("kind") == "goal"), None)
+    collisions = sum(e.get("kind") == "collision" for e in events)
     lines.append(f"  turn sequence {turns or '-'}, goal {goal or 'none'}, wall contacts "
                  f"{collisions}")
     if "mujoco" in log.metadata:
@@ -163,6 +164,13 @@ def replay_command(args) -> int:
     if not (args.info or args.video or args.plot or args.verify):
         args.info = True
     log = read_log(args.file, require_complete=not args.info)
+    try:
+        return _replay(args, log)
+    except (KeyError, TypeError, IndexError, AttributeError) as e:
+        raise ReplayError(f"{args.file}: corrupt log content ({type(e).__name__}: {e})") from None
+
+
+def _replay(args, log) -> int:
     if args.info:
         print("\n".join(info_lines(log)))
         if not log.complete:

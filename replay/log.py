@@ -66,6 +66,7 @@ JSON_CHANNELS = {
 }
 PROTO_CHANNELS = {"/robot/transform": FrameTransform, "/scene": SceneUpdate}
 ALL_CHANNELS = tuple(PROTO_CHANNELS) + tuple(JSON_CHANNELS)
+SPEC_KEYS = {"experiment", "maze", "drive", "steps", "seed", "heading_deg"}
 
 
 class LogError(ValueError):
@@ -211,17 +212,15 @@ class LogData:
     messages: dict = field(default_factory=dict)  # topic -> list of (log_time, decoded)
     error: str = ""
 
-    @property
-    def spec(self) -> dict:
-        return json.loads(self.metadata["spec"])
-
-    @property
-    def result(self) -> dict:
-        return json.loads(self.metadata["result"])
+    spec: dict = field(default_factory=dict)  # the trial spec; {} if it did not survive
+    result: dict = field(default_factory=dict)
 
     def qpos(self) -> np.ndarray:
         """(steps + 1, nq): the state at t = 0 and after every step."""
-        return np.array([m["qpos"] for _, m in self.messages.get("/state", [])])
+        try:
+            return np.array([m["qpos"] for _, m in self.messages.get("/state", [])], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise LogError(f"{self.path}: corrupt /state messages") from None
 
     @property
     def steps(self) -> int:
@@ -272,9 +271,19 @@ def read_log(path: str | Path, *, require_complete: bool = True) -> LogData:
             raise LogError(f"{path}: truncated or corrupt MCAP ({data.steps} steps readable); "
                            f"use --info to see what can be recovered") from None
     missing = [c for c in ALL_CHANNELS if c not in data.channels]
-    if data.complete and (missing or "spec" not in data.metadata):
-        raise LogError(f"{path}: not a khepera-mj episode log (missing "
-                       f"{', '.join(missing) or 'trial metadata'})")
+    try:
+        data.spec = json.loads(data.metadata["spec"])
+        data.result = json.loads(data.metadata.get("result", "{}"))
+        float(data.metadata["control_dt"])
+        if not isinstance(data.spec, dict) or not SPEC_KEYS <= set(data.spec) \
+                or not isinstance(data.result, dict):
+            raise ValueError
+    except (KeyError, ValueError, TypeError):
+        data.spec, data.result = {}, {}
+        missing.append("trial metadata")
+    if data.complete and missing:
+        raise LogError(f"{path}: not a usable khepera-mj episode log (missing or corrupt: "
+                       f"{', '.join(missing)})")
     return data
 
 

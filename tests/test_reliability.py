@@ -1,0 +1,145 @@
+"""Faults injected for real: SIGKILL of the main process at many points, workers that die or
+raise, simulations that go unstable, and files read while being written."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+RUN = ["evolve", "smoke", "--generations", 5, "--quiet"]
+
+
+def khepera(*args, check=True, env=None, timeout=240):
+    e = dict(os.environ, **(env or {}))
+    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
+                       capture_output=True, text=True, env=e, timeout=timeout)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "run"
+    khepera(*RUN, "--workers", 1, "--out", out)
+    return out
+
+
+def rows(path: Path) -> int:
+    try:
+        return len(path.read_text().splitlines()) - 1
+    except FileNotFoundError:
+        return 0
+
+
+def kill_when(args, out: Path, ready, delay: float, workers: int) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "evolve.cli", *map(str, args), "--out",
+                             str(out), "--workers", str(workers)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not ready() and proc.poll() is None:
+        time.sleep(0.02)
+    time.sleep(delay)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
+# (name, when to kill, extra delay, workers): every point must leave a resumable folder
+TIMED = [
+    ("while starting", lambda out: True, 0.6, 1),
+    ("during generation 0", lambda out: (out / "config.toml").exists(), 0.3, 1),
+    ("mid generation 2", lambda out: rows(out / "history.csv") >= 2, 0.1, 2),
+    ("mid generation 3", lambda out: rows(out / "history.csv") >= 3, 0.05, 1),
+    ("during the last episodes", lambda out: rows(out / "history.csv") >= 5, 0.0, 1),
+]
+
+
+@pytest.mark.parametrize("name,ready,delay,workers", TIMED, ids=[t[0] for t in TIMED])
+def test_sigkill_at_a_moment_then_resume(reference, tmp_path, name, ready, delay, workers):
+    out = tmp_path / "run"
+    kill_when(RUN, out, lambda: ready(out), delay, workers)
+    khepera(*RUN, "--workers", 1, "--out", out, "--resume")
+    assert (out / "history.csv").read_bytes() == (reference / "history.csv").read_bytes()
+    assert (out / "best.json").read_bytes() == (reference / "best.json").read_bytes()
+
+
+@pytest.mark.parametrize("fault", ["die-in-checkpoint@1", "die-in-checkpoint@3",
+                                   "die-after-checkpoint@2"])
+def test_sigkill_during_the_checkpoint_write_then_resume(reference, tmp_path, fault):
+    out = tmp_path / "run"
+    r = khepera(*RUN, "--workers", 1, "--out", out, check=False, env={"KHEPERA_FAULT": fault})
+    assert r.returncode == -signal.SIGKILL
+    assert not (out / "checkpoint.npz").exists() or rows(out / "history.csv") < 5
+    khepera(*RUN, "--workers", 1, "--out", out, "--resume")
+    assert (out / "history.csv").read_bytes() == (reference / "history.csv").read_bytes()
+
+
+@pytest.mark.parametrize("executor", [[], ["--scheduler", "local"]], ids=["local", "dask"])
+def test_a_worker_killed_mid_evaluation_changes_nothing(reference, tmp_path, executor):
+    out = tmp_path / "run"
+    marker = tmp_path / "died"
+    khepera(*RUN, "--workers", 2, *executor, "--out", out,
+            env={"KHEPERA_FAULT": f"die-once@2:{marker}"})
+    assert marker.exists(), "a worker did die"
+    assert (out / "history.csv").read_bytes() == (reference / "history.csv").read_bytes()
+
+
+@pytest.mark.parametrize("executor", [[], ["--scheduler", "local"]], ids=["local", "dask"])
+def test_a_worker_that_keeps_dying_ends_the_run_cleanly(tmp_path, executor):
+    out = tmp_path / "run"
+    t = time.time()
+    r = khepera(*RUN, "--workers", 2, *executor, "--out", out, check=False,
+                env={"KHEPERA_FAULT": "die@1"})
+    assert r.returncode != 0 and time.time() - t < 200
+    assert "resumable" in r.stderr
+    assert rows(out / "history.csv") == 1 and (out / "checkpoint.npz").exists()
+    khepera(*RUN, "--workers", 1, "--out", out, "--resume")  # and it resumes
+    assert rows(out / "history.csv") == 5
+
+
+def test_a_worker_exception_reaches_the_user_with_its_traceback(tmp_path):
+    r = khepera(*RUN, "--workers", 2, "--out", tmp_path / "run", check=False,
+                env={"KHEPERA_FAULT": "raise@1"})
+    assert r.returncode == 1
+    assert "Traceback" in r.stderr and "injected_fault" in r.stderr
+    assert "fault injected by KHEPERA_FAULT" in r.stderr
+
+
+def test_an_unstable_trial_is_scored_failed_and_counted(reference, tmp_path):
+    out = tmp_path / "run"
+    khepera(*RUN, "--workers", 2, "--out", out, env={"KHEPERA_FAULT": "nan@1:0:0:0:10"})
+    lines = (out / "history.csv").read_text().splitlines()
+    col = lines[0].split(",").index("unstable_trials")
+    assert [line.split(",")[col] for line in lines[1:]] == ["0", "1", "0", "0", "0"]
+
+
+def test_readers_never_see_half_a_file(tmp_path):
+    import json
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "evolve.cli", *map(str, RUN), "--workers",
+                             "1", "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    reads = 0
+    while proc.poll() is None:
+        for name in ("best.json", "history.csv", "post_eval.json"):
+            try:
+                text = (out / name).read_text()
+            except FileNotFoundError:
+                continue
+            if name.endswith(".json"):
+                json.loads(text)  # complete JSON, every time
+            else:
+                assert text.endswith("\n") and all(line.count(",") == text.count(",")
+                                                   // len(text.splitlines())
+                                                   for line in text.splitlines())
+            reads += 1
+    assert proc.returncode == 0 and reads > 10
+
+
+def test_too_many_workers_for_the_memory_is_refused(tmp_path):
+    r = khepera("evolve", "smoke", "--workers", 1000000, "--out", tmp_path / "run", check=False)
+    assert r.returncode == 2 and "MB" in r.stderr and "--workers" in r.stderr
+    assert not (tmp_path / "run").exists()

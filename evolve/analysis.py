@@ -36,7 +36,7 @@ def _sweep(pool, cfg: dict, controller: Controller, lower, n: int, controller_ar
     trials = Trials(np.zeros(n, int), np.zeros(n, int), np.zeros(n, int), seeds)
     heading = np.full(n, np.pi / 2)
     calls = []
-    for sl in chunks(n, batch_size):
+    for sl in chunks(n, batch_size, getattr(pool, "workers", 1)):
         args = {k: (v[sl] if isinstance(v, np.ndarray) else
                     {g: a[sl] for g, a in v.items()} if isinstance(v, dict) else v)
                 for k, v in controller_args.items()}

@@ -206,7 +206,7 @@ def generation_time(kind: str, pool, drive: str, early_stop: bool, fraction: flo
     bits = _genomes(ev, pop, seed=1)
     trials = trial_table(0, 0, 0, pop, ev.task.n_epochs, ev.task.trials)
     calls = []
-    for sl in chunks(len(trials), cfg["eval"]["batch_size"]):
+    for sl in chunks(len(trials), cfg["eval"]["batch_size"], getattr(pool, "workers", 1)):  # noqa
         part = trials.take(sl)
         rows, local = np.unique(part.individual, return_inverse=True)
         part.individual = local

@@ -79,9 +79,12 @@ def trial_table(run_seed: int, purpose: int, generation: int, n_individuals: int
     return Trials(ind, ep, tr, seeds)
 
 
-def chunks(n: int, batch_size: int) -> list[slice]:
-    """Split n trials into near-equal consecutive chunks of at most batch_size."""
+def chunks(n: int, batch_size: int, workers: int = 1) -> list[slice]:
+    """Split n trials into near-equal consecutive chunks of at most batch_size, as many as a
+    multiple of ``workers`` so that every worker gets the same share. (Results never depend
+    on the chunking: each trial's randomness is its own.)"""
     k = max(1, -(-n // batch_size))
+    k = -(-k // workers) * workers
     edges = np.linspace(0, n, k + 1).round().astype(int)
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 

@@ -39,9 +39,9 @@ def memory_available_mb() -> float:
 
 
 def worker_memory_mb(batch_size: int, steps: int) -> float:
-    """Peak memory one worker needs: about 75 MB measured for Python, MuJoCo and numpy with an
-    80-robot batch (khepera bench), plus the batch's pre-drawn noise and MuJoCo data."""
-    return 90.0 + batch_size * (steps + 1) * 80 / 2**20 + batch_size * 0.05
+    """Peak memory one worker needs: about 110 MB for Python, MuJoCo and numpy with an
+    80-robot batch of 500 steps (khepera bench: 117 MB), plus the batch's pre-drawn noise and MuJoCo data."""
+    return 110.0 + batch_size * (steps + 1) * 80 / 2**20 + batch_size * 0.05
 
 
 def check_memory(workers: int, per_worker_mb: float) -> str:
@@ -131,6 +131,7 @@ class DaskPool:
             self.client = Client(self._cluster)
         else:
             self.client = Client(scheduler, timeout="20s")
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
         from distributed import as_completed as dask_completed

@@ -189,7 +189,8 @@ class Run:
         trials = trial_table(self.cfg["ga"]["seed"], EVOLVE, generation, len(population),
                              task.n_epochs, task.trials)
         calls = []
-        for sl in chunks(len(trials), self.cfg["eval"]["batch_size"]):
+        workers = getattr(pool, "workers", 1)
+        for sl in chunks(len(trials), self.cfg["eval"]["batch_size"], workers):
             part = trials.take(sl)
             rows, local = np.unique(part.individual, return_inverse=True)
             part.individual = local

@@ -55,7 +55,7 @@
       <joint name="robot/x" type="slide" axis="1 0 0"/>
       <joint name="robot/y" type="slide" axis="0 1 0"/>
       <joint name="robot/yaw"/>
-      <geom name="robot/chassis" class="robot/collision" size="0.035 0.015" pos="0 0 0.0105" type="cylinder"/>
+      <geom name="robot/chassis" class="robot/collision" size="0.035" pos="0 0 0.0105"/>
       <geom name="robot/shell" class="robot/visual" size="0.035 0.015" pos="0 0 0.0105" type="cylinder" rgba="0.2 0.55 0.25 1"/>
       <geom name="robot/top" class="robot/visual" size="0.03 0.0005" pos="0 0 0.026" type="cylinder" rgba="0.85 0.85 0.8 1"/>
       <geom name="robot/nose" class="robot/visual" size="0.004 0.004 0.001" pos="0.027 0 0.0265" type="box" rgba="0.9 0.2 0.1 1"/>

@@ -15,9 +15,10 @@ repetitions taken in one run (so the ratios hold on a noisy machine):
              steps) on all cores, with and without early stopping
   memory     peak resident memory of one worker
 
-The controllers are random genomes (the benchmark needs no evolved run); random robots collide
-early, so "early stopping" (stop on goal and on collision) saves more here than it would for an
-evolved population. Our pipeline computes sensors once per control step, the limit every
+The controllers are random genomes (the benchmark needs no evolved run), except that
+experiment 2's frozen lower level is the evolved T-maze controller in ``examples/tmaze``; random
+robots collide more than evolved ones, which makes their physics dearer (contacts are about
+half of a step's cost), and "early stopping" (stop on goal and on collision) saves more. Our pipeline computes sensors once per control step, the limit every
 physics step (as ``mj_step`` does), so pipeline/limit can exceed 1; the limit with sensors off
 altogether (physics alone) is reported beside it.
 """
@@ -30,16 +31,21 @@ import platform
 import resource
 import statistics
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from khepera_mj import robot
+from khepera_mj.controller import load_controller
 from khepera_mj.sensors import IRModel
 from khepera_mj.sim import make_scene, substeps
 from evolve.config import load_config
 from evolve.evaluate import Evaluator, make_context, trial_table
 from evolve.pool import LocalPool, SerialPool
+
+# an evolved experiment-1 controller (examples/tmaze): experiment 2's realistic workload
+EXAMPLE_LOWER = Path(__file__).resolve().parent.parent / "examples" / "tmaze" / "best.json"
 
 
 def _median_rate(fn, reps: int) -> float:
@@ -196,10 +202,7 @@ def generation_time(kind: str, pool, drive: str, early_stop: bool, fraction: flo
     cfg["sim"]["drive"] = drive
     cfg["sim"]["stop_on_goal"] = early_stop
     cfg["sim"]["stop_on_collision"] = early_stop
-    lower = None
-    if kind == "eight-goal":
-        ev1 = Evaluator(load_config("tmaze"))
-        lower = ev1.layout.controller(_genomes(ev1, 1, seed=5)[0], provenance={"bench": True})
+    lower = load_controller(EXAMPLE_LOWER) if kind == "eight-goal" else None
     ev = Evaluator(cfg, lower)
     context = make_context(cfg, lower)
     pop = max(1, int(round(cfg["ga"]["population"] * fraction)))

@@ -78,6 +78,11 @@ def _cmd_analyze(args) -> int:
     return analyze_command(args)
 
 
+def _cmd_reproduce(args) -> int:
+    from evolve.reproduce import reproduce_command
+    return reproduce_command(args)
+
+
 def _cmd_bench(args) -> int:
     from evolve.bench import bench_command
     return bench_command(args)
@@ -141,8 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_cmd_evolve)
 
     a = sub.add_parser("analyze", help="the paper's analyses: Figures 3, 5, 6")
-    a.add_argument("analysis", choices=("control-phase", "task-phase", "retention"))
-    a.add_argument("run", metavar="RUN_DIR")
+    a.add_argument("analysis", choices=("control-phase", "task-phase", "retention",
+                                        "compare-flat"))
+    a.add_argument("run", metavar="RUN_DIR", nargs="+",
+                   help="a run folder (compare-flat: one or more hierarchical eight-goal runs)")
     a.add_argument("--grid", type=int, default=21, help="cells per side (default 21)")
     a.add_argument("--range", default="-10,10", help="task-phase: gamma_task(0) range LO,HI")
     a.add_argument("--trials", type=int, default=5, help="retention: trials per set and maze")
@@ -153,6 +160,18 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--scheduler", metavar="ADDR")
     a.add_argument("--quiet", action="store_true")
     a.set_defaults(func=_cmd_analyze)
+
+    p2 = sub.add_parser("reproduce", help="rerun the whole study end to end (resumable)")
+    p2.add_argument("--seeds", type=int, default=5)
+    p2.add_argument("--out", default="runs/reproduce")
+    p2.add_argument("--workers", type=int)
+    p2.add_argument("--exp1-generations", type=int, default=100)
+    p2.add_argument("--long", action="store_true", help="experiment 2 to 200 generations")
+    p2.add_argument("--exp2-generations", type=int, help="a shorter experiment 2 (default 50)")
+    p2.add_argument("--population", type=int, help="a smaller population, to try it quickly")
+    p2.add_argument("--grid", type=int, default=21, help="analysis grid cells per side")
+    p2.add_argument("--quiet", action="store_true")
+    p2.set_defaults(func=_cmd_reproduce)
 
     b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")
     b.add_argument("--quick", action="store_true", help="fewer, shorter repetitions (< 2 min)")

@@ -86,6 +86,11 @@ def analyze_command(args) -> int:
     from replay.commands import load_run_controller
     from evolve.run import RunError
 
+    if args.analysis == "compare-flat":
+        return compare_flat_command(args)
+    if len(args.run) != 1:
+        raise RunError(f"{args.analysis} takes one run folder, got {len(args.run)}")
+    args.run = args.run[0]
     controller, cfg, folder = load_run_controller(args.run)
     base = folder or Path(args.run).parent
     lower_path = base / "lower.json"
@@ -173,3 +178,71 @@ def _figure6(cfg, controller, result, base: Path, args) -> dict:
     plot_episode(read_log(log_path), out)
     return {"set": row["set"], "original": row["original"], "enlarged": rec.result["turns"],
             "log": str(log_path)}
+
+
+def flat_config(cfg: dict) -> dict:
+    """The flat counterpart of a hierarchical eight-goal run: the same neurons, budget and
+    seed, every neuron connected to every neuron and to the IR inputs, all parameters free."""
+    import copy
+    flat = copy.deepcopy(cfg)
+    flat["network"]["connectivity"] = "flat"
+    flat["experiment"]["name"] = cfg["experiment"]["name"] + "-flat"
+    return flat
+
+
+def compare_flat_command(args) -> int:
+    """Evolve the flat counterpart of each hierarchical eight-goal run (resumable, in
+    ``RUN-flat``) and compare goals found and stable goals after post-evaluation."""
+    import json
+    import statistics
+
+    from khepera_mj.files import atomic_write_text
+    from replay.plots import plot_compare_flat
+    from evolve.run import Run, RunError
+
+    rows = []
+    for run_dir in map(Path, args.run):
+        path = run_dir / "config.toml"
+        if not path.exists():
+            raise RunError(f"{run_dir}: not a run folder (no config.toml)")
+        cfg = config_mod.loads_config(path.read_text(), str(path))
+        if cfg["experiment"]["kind"] != "eight-goal" or \
+                cfg["network"]["connectivity"] != "hierarchical":
+            raise RunError(f"{run_dir}: compare-flat needs hierarchical eight-goal runs")
+        hier = Run(cfg, run_dir, resume=True)
+        if not hier.finished:
+            raise RunError(f"{run_dir}: unfinished; resume it first (khepera evolve ... --resume)")
+        flat_dir = run_dir.parent / f"{run_dir.name}-flat"
+        flat = Run(flat_config(cfg), flat_dir, resume=True)
+        if not flat.finished:
+            pool = make_pool(args.workers, args.scheduler)
+            bar = tqdm(total=flat.generations, initial=flat.state.generation, unit="gen",
+                       desc=f"flat {run_dir.name}", disable=args.quiet, file=sys.stderr)
+            try:
+                flat.evolve(pool, lambda row: bar.update(1))
+            finally:
+                bar.close()
+                pool.close()
+        h, f = hier.post_evaluate(), flat.post_evaluate()
+        rows.append({"run": str(run_dir), "flat_run": str(flat_dir),
+                     "seed": cfg["ga"]["seed"], "generations": cfg["ga"]["generations"],
+                     "hierarchical": {"goals_found": h["goals_found"],
+                                      "stable_goals": h["stable_goals"],
+                                      "best_fitness": hier.history[-1]["best"]},
+                     "flat": {"goals_found": f["goals_found"], "stable_goals": f["stable_goals"],
+                              "best_fitness": flat.history[-1]["best"]}})
+    summary = {"runs": rows}
+    for net in ("hierarchical", "flat"):
+        for k in ("goals_found", "stable_goals"):
+            vals = [r[net][k] for r in rows]
+            summary[f"{net}_{k}_median"] = statistics.median(vals)
+    base = Path(args.run[0]).parent
+    js = Path(args.json) if args.json else base / "compare_flat.json"
+    out = Path(args.out) if args.out else base / "compare_flat.png"
+    atomic_write_text(js, json.dumps(summary, indent=1) + "\n")
+    plot_compare_flat(summary, out)
+    print("compare-flat: stable goals hierarchical "
+          + ", ".join(str(r["hierarchical"]["stable_goals"]) for r in rows)
+          + " vs flat " + ", ".join(str(r["flat"]["stable_goals"]) for r in rows))
+    print(f"  wrote {out} and {js}")
+    return 0

@@ -86,7 +86,8 @@ class Run:
 
     # ------------------------------------------------------------------ folder
     def _create(self, cfg: dict, lower: Controller | None) -> None:
-        if cfg["experiment"]["kind"] == "eight-goal" and lower is None:
+        if cfg["experiment"]["kind"] == "eight-goal" and lower is None \
+                and cfg["network"]["connectivity"] == "hierarchical":
             raise RunError("eight-goal needs an experiment-1 controller: pass --lower RUN_DIR "
                            "(a tmaze run folder) or --lower FILE.json")
         if self.out.exists() and is_run_folder(self.out):

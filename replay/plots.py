@@ -180,3 +180,23 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
                  + "\n(shuffled: " + " / ".join(f"{o[k]['shuffled_mean']:.2f}" for k in o) + ")",
                  fontsize=9)
     return save_figure(fig, path)
+
+
+def plot_compare_flat(summary: dict, path: str | Path) -> Path:
+    """Goals found and stable goals per seed, hierarchical vs flat network."""
+    import numpy as np
+    rows = summary["runs"]
+    seeds = [str(r["seed"]) for r in rows]
+    x = np.arange(len(rows))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    for ax, key, title in zip(axes, ("goals_found", "stable_goals"),
+                              ("goals found", "stable goals (>= 70%)")):
+        ax.bar(x - 0.2, [r["hierarchical"][key] for r in rows], 0.4, label="hierarchical")
+        ax.bar(x + 0.2, [r["flat"][key] for r in rows], 0.4, label="flat")
+        ax.set_xticks(x, seeds)
+        ax.set_xlabel("seed")
+        ax.set_title(title)
+        ax.set_ylim(0, 8.5)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend()
+    return save_figure(fig, path)

@@ -61,3 +61,33 @@ def test_topological_order_sees_clusters():
     o = topological_order(lab, np.random.default_rng(0), shuffles=50)
     assert o["first_turn"]["observed"] > o["first_turn"]["shuffled_mean"] + 0.2
     assert o["all_three_turns"]["observed"] > o["all_three_turns"]["shuffled_mean"]
+
+
+TINY_EIGHT_GOAL = """[experiment]
+kind = "eight-goal"
+name = "tiny"
+[fitness]
+steps = 80
+task_sets = 2
+trials = 1
+[ga]
+population = 4
+parents = 1
+generations = 1
+[post_eval]
+trials = 2
+"""
+
+
+def test_compare_flat_evolves_the_flat_counterpart(runs, tmp_path):
+    t, _ = runs
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY_EIGHT_GOAL)
+    hier = tmp_path / "h"
+    khepera("evolve", cfg, "--lower", t, "--out", hier, "--workers", 1, "--quiet")
+    r = khepera("analyze", "compare-flat", hier, "--workers", 1, "--quiet")
+    assert "stable goals hierarchical" in r.stdout
+    summary = json.loads((tmp_path / "compare_flat.json").read_text())
+    assert summary["runs"][0]["flat"]["goals_found"] >= 0
+    flat_cfg = (tmp_path / "h-flat" / "config.toml").read_text()
+    assert 'connectivity = "flat"' in flat_cfg and (tmp_path / "compare_flat.png").exists()

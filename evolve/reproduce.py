@@ -1,0 +1,159 @@
+"""``khepera reproduce``: the whole study end to end, resumable.
+
+Every step is a resumable evolution run or a quick analysis, so running the command again
+carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
+
+  exp1/seedS             experiment 1, ``--exp1-generations`` (default 100)
+  exp2/seedS             experiment 2 on the chosen lower level, no motor noise, post-evaluated at
+                         generations 24 and 50 (and 200 with ``--long``)
+  exp2-noise/seedS       the same with motor noise
+  exp2/seedS-flat        the flat network of the same size, same budget and seed (compare-flat)
+  fig3.png, fig5.png, fig6.png, compare_flat.png and their JSON, summary.json
+
+The lower level for experiment 2 is the experiment-1 run that turns left and right in its
+post-evaluation with the fewest wall contacts (ties: the higher fitness), as the paper used one
+lower level for all of experiment 2.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import statistics
+import sys
+from argparse import Namespace
+from pathlib import Path
+
+from khepera_mj.files import atomic_write_text
+from evolve import config as config_mod
+
+
+def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
+            lower: Path | None = None, checkpoints: tuple[int, ...] = (),
+            population: int | None = None) -> None:
+    """Run (or resume) to ``generations``, keeping post-evaluations at ``checkpoints``."""
+    from evolve.commands import evolve_command
+    for g in sorted(set(checkpoints) | {generations}):
+        if g > generations:
+            continue
+        kept = out / f"post_eval_gen{g}.json"
+        if kept.exists():
+            continue
+        args = Namespace(experiment=str(experiment), out=str(out), generations=g,
+                         population=population, workers=workers, seed=seed, drive=None,
+                         resume=True,
+                         scheduler=None, lower=None if lower is None else str(lower),
+                         post_eval_only=False, quiet=True)
+        if not quiet:
+            print(f"[reproduce] {out}: to generation {g}", file=sys.stderr, flush=True)
+        evolve_command(args)
+        shutil.copyfile(out / "post_eval.json", kept)
+
+
+def _choose_lower(runs: list[Path]) -> Path:
+    def key(run):
+        p = json.loads((run / "post_eval.json").read_text())
+        fit = float((run / "history.csv").read_text().splitlines()[-1].split(",")[1])
+        both = p["turns_left_and_right"]
+        contacts = p["left"]["collisions"] + p["right"]["collisions"]
+        return (not both, contacts, -fit)
+    return min(runs, key=key)
+
+
+def _first_generation_turning(run: Path) -> int | None:
+    """First generation whose best individual turned correctly in all its trials of both epochs
+    without touching a wall (from history.csv)."""
+    import csv
+    for r in csv.DictReader(open(run / "history.csv")):
+        if float(r["best_left_turns"]) == 1 and float(r["best_right_turns"]) == 1 \
+                and int(r["best_collisions"]) == 0:
+            return int(r["generation"])
+    return None
+
+
+def _stats(values):
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return {"median": None, "min": None, "max": None, "n": 0, "of": len(values)}
+    return {"median": statistics.median(vals), "min": min(vals), "max": max(vals),
+            "n": len(vals), "of": len(values)}
+
+
+def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 100,
+              long: bool = False, quiet: bool = False, population: int | None = None,
+              exp2_generations: int | None = None, grid: int = 21) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    seed_list = list(range(1, seeds + 1))
+    exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
+    for s, run in zip(seed_list, exp1):
+        _evolve("tmaze", run, exp1_generations, s, workers, quiet, population=population)
+    lower = _choose_lower(exp1)
+    marks = (24, 50, 200) if long else (24, 50)
+    if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline
+        marks = tuple(m for m in marks if m < exp2_generations) + (exp2_generations,)
+    g2 = max(marks)
+    noise_cfg = out / "eight-goal-noise.toml"
+    atomic_write_text(noise_cfg, '[experiment]\nkind = "eight-goal"\nname = "eight-goal-noise"\n'
+                                 '[sim]\nmotor_noise = true\n')
+    exp2 = [out / "exp2" / f"seed{s}" for s in seed_list]
+    noisy = [out / "exp2-noise" / f"seed{s}" for s in seed_list]
+    for s, run in zip(seed_list, exp2):
+        _evolve("eight-goal", run, g2, s, workers, quiet, lower, marks, population)
+    for s, run in zip(seed_list, noisy):
+        _evolve(noise_cfg, run, g2, s, workers, quiet, lower, marks, population)
+    analyses = _analyses(out, lower, exp2, workers, quiet, grid)
+    summary = {"seeds": seed_list, "lower": str(lower),
+               "exp1": {"first_generation_turning": _stats([_first_generation_turning(r)
+                                                            for r in exp1]),
+                        "generations": exp1_generations},
+               "exp2": {}, **analyses}
+    for name, runs in (("no_motor_noise", exp2), ("motor_noise", noisy)):
+        summary["exp2"][name] = {}
+        for g in marks:
+            posts = [json.loads((r / f"post_eval_gen{g}.json").read_text()) for r in runs]
+            summary["exp2"][name][str(g)] = {
+                "goals_found": _stats([p["goals_found"] for p in posts]),
+                "stable_goals": _stats([p["stable_goals"] for p in posts]),
+                "seeds_with_6_stable": sum(p["stable_goals"] >= 6 for p in posts)}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool,
+              grid: int = 21) -> dict:
+    from evolve.commands import analyze_command
+    best = max(exp2, key=lambda r: (json.loads((r / "post_eval.json").read_text())
+                                    ["stable_goals"], str(r)))
+    base = dict(grid=grid, range="-10,10", trials=5, seed=0, workers=workers, scheduler=None,
+                quiet=True)
+    jobs = [("control-phase", lower, "fig3"), ("task-phase", best, "fig5"),
+            ("retention", best, "fig6")]
+    result = {"exp2_analysed": str(best)}
+    for name, run, fig in jobs:
+        js = out / f"{name.replace('-', '_')}.json"
+        if not js.exists():
+            if not quiet:
+                print(f"[reproduce] {name} on {run}", file=sys.stderr, flush=True)
+            try:
+                analyze_command(Namespace(analysis=name, run=[str(run)], out=str(out / f"{fig}.png"),
+                                          json=str(js), **base))
+            except ValueError as e:  # e.g. no stable set to test for retention
+                result[name] = {"error": str(e)}
+                continue
+        result[name] = json.loads(js.read_text())
+    js = out / "compare_flat.json"
+    if not js.exists():
+        analyze_command(Namespace(analysis="compare-flat", run=[str(r) for r in exp2],
+                                  out=str(out / "compare_flat.png"), json=str(js), **base))
+    result["compare_flat"] = json.loads(js.read_text())
+    return result
+
+
+def reproduce_command(args) -> int:
+    if args.seeds < 1:
+        raise config_mod.ConfigError(f"--seeds {args.seeds}: expected an integer >= 1")
+    summary = reproduce(Path(args.out), args.seeds, args.workers, args.exp1_generations,
+                        args.long, args.quiet, args.population, args.exp2_generations,
+                        args.grid)
+    print(json.dumps({k: summary[k] for k in ("exp1", "exp2")}, indent=1))
+    print(f"wrote {Path(args.out) / 'summary.json'}")
+    return 0

@@ -196,7 +196,6 @@ def naive(drive: str, steps: int, robots: int, reps: int) -> float:
 def generation_time(kind: str, pool, drive: str, early_stop: bool, fraction: float,
                     reps: int) -> float:
     """Seconds for one generation's evaluation on ``pool`` (scaled from ``fraction`` of it)."""
-    from evolve.run import Run  # noqa: F401  (same evaluation path as a run)
     from evolve.evaluate import chunks, concat_results, run_chunk
     cfg = copy.deepcopy(load_config(kind))
     cfg["sim"]["drive"] = drive

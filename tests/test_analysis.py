@@ -1,20 +1,11 @@
 """The analyses on tiny grids, through the real command, on runs made by `khepera evolve`."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from evolve.analysis import topological_order
-
-
-def khepera(*args, check=True):
-    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
-                       capture_output=True, text=True)
-    if check:
-        assert r.returncode == 0, r.stderr[-3000:]
-    return r
+from cli_helper import khepera
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,7 @@
 """`khepera maze` and `khepera demo` through the real console script."""
-import subprocess
-import sys
 
 import mujoco
-
-
-def khepera(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "evolve.cli", *args], capture_output=True,
-                          text=True, **kw)
+from cli_helper import khepera
 
 
 def test_maze_writes_a_loadable_scene(tmp_path):
@@ -23,7 +17,7 @@ def test_maze_bad_input_is_one_line_exit_2(tmp_path):
                  ["maze", "eight-goal", "--width", "0.05", "--out", str(tmp_path / "x.xml")],
                  ["maze", "eight-goal", "--depth", "0", "--out", str(tmp_path / "x.xml")],
                  ["maze", "eight-goal", "--out", str(tmp_path / "no" / "x.xml")]):
-        r = khepera(*args)
+        r = khepera(*args, check=False)
         assert r.returncode == 2, args
         assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error:"), r.stderr
     assert not list(tmp_path.iterdir()), "nothing written"
@@ -31,5 +25,4 @@ def test_maze_bad_input_is_one_line_exit_2(tmp_path):
 
 def test_demo_reaches_every_goal():
     r = khepera("demo", "--maze", "tmaze")
-    assert r.returncode == 0, r.stdout + r.stderr
     assert "2/2 robots reached" in r.stdout

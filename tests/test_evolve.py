@@ -5,21 +5,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from khepera_mj.controller import load_controller
+from cli_helper import khepera
 
 SMALL_TMAZE = ["tmaze", "--generations", "3", "--population", "16", "--seed", "7", "--quiet"]
-
-
-def khepera(*args, check=True, **kw):
-    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
-                       capture_output=True, text=True, **kw)
-    if check:
-        assert r.returncode == 0, r.stderr[-3000:]
-    return r
 
 
 def test_same_result_whatever_the_executor(tmp_path):

@@ -1,8 +1,6 @@
 """Episode logs: written by `khepera render`, read back with mcap's own reader, verified,
 refused when broken."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,14 +16,7 @@ from khepera_mj.genome import GenomeLayout
 from replay.commands import log_recording
 from replay.episode import TrialSpec, default_seed, run_trial
 from replay.log import ALL_CHANNELS, LogError, read_log
-
-
-def khepera(*args, check=True):
-    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
-                       capture_output=True, text=True)
-    if check:
-        assert r.returncode == 0, r.stderr[-3000:]
-    return r
+from cli_helper import khepera
 
 
 @pytest.fixture(scope="module")

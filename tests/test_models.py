@@ -1,6 +1,5 @@
 """Every maze x drive compiles and steps cleanly; the committed scenes match the generator."""
 import itertools
-from pathlib import Path
 
 import mujoco
 import numpy as np

@@ -8,17 +8,9 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_helper import khepera
 
 RUN = ["evolve", "smoke", "--generations", 5, "--quiet"]
-
-
-def khepera(*args, check=True, env=None, timeout=240):
-    e = dict(os.environ, **(env or {}))
-    r = subprocess.run([sys.executable, "-m", "evolve.cli", *map(str, args)],
-                       capture_output=True, text=True, env=e, timeout=timeout)
-    if check:
-        assert r.returncode == 0, r.stderr[-3000:]
-    return r
 
 
 @pytest.fixture(scope="module")

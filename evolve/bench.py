@@ -236,14 +236,15 @@ def run_bench(quick: bool = False, workers: int | None = None, progress=print) -
     try:
         for drive in robot.DRIVES:
             progress(f"{drive}: limit, pipeline (1 core, {workers} cores), naive ...")
-            one, controls = pipeline_one(drive, 80, steps, reps)
+            batch = load_config("tmaze")["eval"]["batch_size"]  # as the evaluation runs
+            one, controls = pipeline_one(drive, batch, steps, reps)
             lim = limit(drive, controls, reps)
             bare = limit(drive, controls, reps, sensors=False)
-            allc, peak = pipeline_all(drive, 80, steps, reps, pool)
+            allc, peak = pipeline_all(drive, batch, steps, reps, pool)
             nai = naive(drive, steps, 2 if quick else 4, reps)
             nsub = substeps(make_scene("eight-goal", drive).model, 0.032)
             out["drives"][drive] = {
-                "physics_steps_per_control_step": nsub,
+                "physics_steps_per_control_step": nsub, "robots_per_batch": batch,
                 "limit_steps_per_s": lim, "limit_no_sensors_steps_per_s": bare,
                 "ratio_to_limit_no_sensors": one / bare, "pipeline_steps_per_s": one,
                 "pipeline_robot_steps_per_s": one / nsub,
@@ -277,7 +278,8 @@ def format_report(r: dict) -> str:
              f"MuJoCo {r['machine']['mujoco']}, {r['machine']['workers']} workers"
              + (" (quick)" if r["quick"] else "")]
     for drive, d in r["drives"].items():
-        lines += [f"{drive} ({d['physics_steps_per_control_step']} physics steps per control step):",
+        lines += [f"{drive} ({d['physics_steps_per_control_step']} physics steps per control step, "
+                  f"{d['robots_per_batch']} robots per batch):",
                   f"  limit (mj_step in C, 1 core)   {d['limit_steps_per_s']:>12,.0f} physics steps/s",
                   f"  ... with sensors off           {d['limit_no_sensors_steps_per_s']:>12,.0f} physics steps/s",
                   f"  pipeline, 1 worker             {d['pipeline_steps_per_s']:>12,.0f} physics steps/s"

@@ -56,6 +56,17 @@ def check_memory(workers: int, per_worker_mb: float) -> str:
             f"({avail:,.0f} MB available)")
 
 
+def _die_with_parent() -> None:
+    """Worker initializer: on Linux, have the kernel kill this worker when the main process
+    dies (a SIGKILLed run must not leave workers behind)."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
+    except (OSError, AttributeError):
+        pass
+
+
 class SerialPool:
     """Everything in this process (``--workers 1``)."""
 
@@ -90,7 +101,8 @@ class LocalPool:
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx)
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx,
+                                             initializer=_die_with_parent)
         return self._pool
 
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:

@@ -76,7 +76,7 @@ def plot_episode(log, path: str | Path) -> Path:
     ax.autoscale_view()
     ax.set_title(f"{spec['maze']}: turns {result.get('turns') or '-'}, goal "
                  f"{result.get('goal') or 'none'}")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8)
     steps = np.arange(len(neurons))
     top = fig.add_subplot(grid[0, 1])
     control = np.array([n["control"] for n in neurons])

@@ -135,3 +135,36 @@ def test_too_many_workers_for_the_memory_is_refused(tmp_path):
     r = khepera("evolve", "smoke", "--workers", 1000000, "--out", tmp_path / "run", check=False)
     assert r.returncode == 2 and "MB" in r.stderr and "--workers" in r.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_killing_the_main_process_leaves_no_worker_behind(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "evolve.cli", *map(str, RUN), "--workers",
+                             "2", "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and rows(out / "history.csv") < 1:
+        time.sleep(0.05)
+
+    def workers():
+        found = []
+        for pid in os.listdir("/proc"):
+            try:
+                stat = open(f"/proc/{pid}/stat").read()
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == proc.pid and b"spawn_main" in cmd:
+                found.append(int(pid))
+        return found
+
+    children = workers()
+    assert children, "the run has worker processes"
+    proc.kill()  # SIGKILL: no chance to clean up
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(os.path.exists(f"/proc/{c}") for c in children):
+        time.sleep(0.1)
+    alive = [c for c in children if os.path.exists(f"/proc/{c}")
+             and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert not alive, f"workers {alive} outlived the main process"

@@ -39,9 +39,10 @@ def memory_available_mb() -> float:
 
 
 def worker_memory_mb(batch_size: int, steps: int) -> float:
-    """Peak memory one worker needs: about 110 MB for Python, MuJoCo and numpy with an
-    80-robot batch of 500 steps (khepera bench: 117 MB), plus the batch's pre-drawn noise and MuJoCo data."""
-    return 110.0 + batch_size * (steps + 1) * 80 / 2**20 + batch_size * 0.05
+    """Peak memory one worker needs (MB): Python, MuJoCo and numpy, plus per robot of a batch its
+    MuJoCo data and pre-drawn noise. Fitted to khepera bench: 117 MB with 80 robots, 187 MB with
+    240 robots, 500 steps each."""
+    return 82.0 + batch_size * (0.4 + (steps + 1) * 80 / 2**20)
 
 
 def check_memory(workers: int, per_worker_mb: float) -> str:

@@ -124,10 +124,11 @@ def plot_control_phase(result: dict, path: str | Path) -> Path:
               vmin=-0.5, vmax=len(keys) - 0.5, extent=(*ext, *ext), interpolation="nearest")
     ax.set_xlabel("control neuron 1 activity")
     ax.set_ylabel("control neuron 0 activity")
-    for key, line in (("threshold_c0", ax.axhline), ("threshold_c1", ax.axvline)):
-        t = result[key]  # the left/right boundary along a neuron that switches in most lines
-        if t["threshold"] is not None and t["lines_with_switch"] > t["lines"] / 2:
-            line(t["threshold"], color="tab:red", ls="--", lw=1)
+    # the left/right boundary along the neuron whose activity switches the turn in more lines
+    key, line = max((("threshold_c0", ax.axhline), ("threshold_c1", ax.axvline)),
+                    key=lambda kl: result[kl[0]]["lines_with_switch"])
+    if result[key]["threshold"] is not None:
+        line(result[key]["threshold"], color="tab:red", ls="--", lw=1)
     c = result["counts"]
     ax.set_title(f"Fig. 3: left {c['L']}, right {c['R']}, collision {c['C']}, none {c['-']}",
                  fontsize=10)

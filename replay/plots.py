@@ -148,8 +148,9 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
     labels = np.array(result["labels"])
     n = len(values)
     seqs = sorted({s for s in labels.ravel() if s not in ("C", "-")})
-    palette = plt.get_cmap("tab10")
-    colours = {s: palette(i % 10) for i, s in enumerate(seqs)}
+    palette = [plt.get_cmap("tab10")(i) for i in (0, 1, 2, 3, 4, 5, 6, 8, 9)]  # no grey
+    palette += [plt.get_cmap("Set3")(i) for i in range(12)]
+    colours = {s: palette[i % len(palette)] for i, s in enumerate(seqs)}
     colours.update({"C": (0.55, 0.55, 0.55, 1.0), "-": (0.85, 0.88, 0.95, 1.0)})
     img = np.array([[colours.get(s, (1, 1, 1, 1)) for s in row] for row in labels])
     fig, ax = plt.subplots(figsize=(7.5, 7))

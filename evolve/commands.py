@@ -9,7 +9,7 @@ from tqdm import tqdm
 
 from evolve import config as config_mod
 from evolve.pool import check_memory, make_pool, worker_memory_mb
-from evolve.run import Run, resolve_lower, run_name
+from evolve.run import Run, RunError, is_run_folder, resolve_lower, run_name
 
 
 def resolve_config(args) -> dict:
@@ -35,6 +35,8 @@ def evolve_command(args) -> int:
     per_worker = worker_memory_mb(cfg["eval"]["batch_size"], cfg["fitness"]["steps"])
     memory_note = check_memory(workers if not args.scheduler else 1, per_worker)
     lower = resolve_lower(args.lower) if args.lower else None
+    if args.post_eval_only and not is_run_folder(out):
+        raise RunError(f"{out}: no run to post-evaluate; give the run folder with --out")
     run = Run(cfg, out, resume=args.resume or args.post_eval_only, lower=lower)
     if args.post_eval_only:
         _report_post(run.post_evaluate(), out)

@@ -177,6 +177,8 @@ class Run:
 
     # ------------------------------------------------------------------ evolution
     def best_controller(self) -> Controller:
+        if self.evaluated is None:
+            raise RunError(f"{self.out}: no generation has been evaluated yet; resume the run")
         pop, fit = self.evaluated
         i = int(self.ga.ranking(fit)[0])
         gen = self.state.generation - 1

@@ -111,12 +111,14 @@ class Run:
             self._create(cfg, lower)
             return cfg, lower
         saved = config_mod.loads_config(path.read_text(), str(path))
-        want = {**cfg, "ga": {**cfg["ga"], "generations": saved["ga"]["generations"]}}
+        # a resumed run may go further, and run in other batches (results do not depend on them)
+        want = {**cfg, "ga": {**cfg["ga"], "generations": saved["ga"]["generations"]},
+                "eval": saved["eval"]}
         if want != saved:
             diff = _first_difference(saved, want)
             raise RunError(f"{path}: the run was made with {diff[0]} = {diff[1]!r}, the command "
                            f"asks for {diff[2]!r}; resume with the run's own settings")
-        if cfg["ga"]["generations"] != saved["ga"]["generations"]:
+        if cfg != saved:
             config_mod.save_config(cfg, path)
         lower = load_controller(self.out / "lower.json") if (self.out / "lower.json").exists() \
             else None

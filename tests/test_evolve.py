@@ -108,3 +108,17 @@ def test_unwritable_out_and_bad_options(tmp_path):
     assert r.returncode == 2 and "--workers" in r.stderr and not (tmp_path / "w").exists()
     r = khepera("evolve", "nine-goal", "--out", tmp_path / "n", check=False)
     assert r.returncode == 2 and "nine-goal" in r.stderr
+
+
+def test_resume_refuses_other_settings_but_not_other_batches(tmp_path):
+    out = tmp_path / "run"
+    khepera("evolve", "smoke", "--generations", 1, "--workers", 1, "--quiet", "--out", out)
+    r = khepera("evolve", "smoke", "--generations", 2, "--seed", 5, "--workers", 1, "--quiet",
+                "--out", out, "--resume", check=False)
+    assert r.returncode == 2 and "ga.seed" in r.stderr
+    # a run written with another batch size (an older default) resumes under the current one
+    text = (out / "config.toml").read_text().replace("batch_size = 8", "batch_size = 5")
+    (out / "config.toml").write_text(text)
+    khepera("evolve", "smoke", "--generations", 2, "--workers", 1, "--quiet", "--out", out,
+            "--resume")
+    assert len((out / "history.csv").read_text().splitlines()) == 3

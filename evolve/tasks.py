@@ -9,8 +9,6 @@ concatenated in trial order.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from khepera_mj.maze import MazeLayout
@@ -18,15 +16,27 @@ from khepera_mj.maze import MazeLayout
 EPOCH_NAMES = ("left", "right")
 
 
-class TMazeTask:
+class _Task:
+    """What both experiments share: trial length, trials per epoch, start headings."""
+
+    def __init__(self, cfg: dict):
+        f = cfg["fitness"]
+        self.steps, self.trials = f["steps"], f["trials"]
+        self.headings = np.radians(np.array(f["headings_deg"], dtype=float))
+
+    def heading(self, trial: np.ndarray) -> np.ndarray:
+        """Start heading (rad) of each trial: the headings in turn."""
+        return self.headings[np.asarray(trial) % len(self.headings)]
+
+
+class TMazeTask(_Task):
     """Experiment 1: 2 epochs (left goal, right goal) x ``trials`` start headings."""
 
     kind = "tmaze"
 
     def __init__(self, cfg: dict, layout: MazeLayout):
+        super().__init__(cfg)
         f = cfg["fitness"]
-        self.steps, self.trials = f["steps"], f["trials"]
-        self.headings = [math.radians(h) for h in f["headings_deg"]]
         self.w_avoid, self.w_goal = f["avoid_weight"], f["goal_weight"]
         self.v_max = cfg["network"]["v_max"]
         self.n_epochs = len(EPOCH_NAMES)
@@ -39,9 +49,6 @@ class TMazeTask:
 
     def controller_args(self, epochs: np.ndarray) -> dict:
         return {"bias_set": epochs}
-
-    def heading(self, trial: np.ndarray) -> np.ndarray:
-        return np.array(self.headings)[np.asarray(trial) % len(self.headings)]
 
     def begin(self, epochs: np.ndarray) -> dict:
         n = len(epochs)
@@ -104,15 +111,14 @@ class TMazeTask:
         return out
 
 
-class EightGoalTask:
+class EightGoalTask(_Task):
     """Experiment 2: ``task_sets`` epochs (one gamma_task(0) set each) x ``trials``; equation (1)."""
 
     kind = "eight-goal"
 
     def __init__(self, cfg: dict, layout: MazeLayout):
+        super().__init__(cfg)
         f = cfg["fitness"]
-        self.steps, self.trials = f["steps"], f["trials"]
-        self.headings = [math.radians(h) for h in f["headings_deg"]]
         self.n_epochs = f["task_sets"]
         self.reward = f["goal_reward"]
         self.labels = layout.goal_labels
@@ -120,9 +126,6 @@ class EightGoalTask:
 
     def controller_args(self, epochs: np.ndarray) -> dict:
         return {"task_set": epochs}
-
-    def heading(self, trial: np.ndarray) -> np.ndarray:
-        return np.array(self.headings)[np.asarray(trial) % len(self.headings)]
 
     def begin(self, epochs: np.ndarray) -> dict:
         return {}

@@ -9,7 +9,7 @@ import numpy as np
 
 from khepera_mj.controller import Controller, dumps_controller, load_controller, loads_controller
 from evolve import config as config_mod
-from replay.episode import Recording, TrialSpec, default_seed, run_trial
+from replay.episode import Recording, TrialSpec, default_seed, run_trial, trial_scene
 from replay.log import read_log, write_log
 
 EXP3_STEPS = 2000  # (ours) SPEC §2: experiment 3's trials in the enlarged maze
@@ -71,10 +71,7 @@ def make_spec(controller: Controller, cfg: dict, args) -> TrialSpec:
 
 def log_recording(path, spec: TrialSpec, cfg: dict, controller: Controller,
                   rec: Recording) -> Path:
-    from replay.episode import trial_config
-    from khepera_mj.sim import make_scene
-    from evolve.evaluate import sim_config
-    scene = make_scene(spec.maze, spec.drive, sim_config(trial_config(cfg, spec)).timestep)
+    scene = trial_scene(cfg, spec)
     return write_log(path, spec=spec.to_dict(), recording=rec, layout=scene.layout,
                      scene_xml=scene.xml, controller_json=dumps_controller(controller),
                      config_toml=config_mod.dumps_config(cfg))
@@ -97,10 +94,7 @@ def render_command(args) -> int:
         print(f"wrote {args.log}")
     if args.video:
         from replay.video import render_trajectory
-        from khepera_mj.sim import make_scene
-        from evolve.evaluate import sim_config
-        from replay.episode import trial_config
-        scene = make_scene(spec.maze, spec.drive, sim_config(trial_config(cfg, spec)).timestep)
+        scene = trial_scene(cfg, spec)
         qpos = np.vstack([rec.qpos0[None], np.array(rec.qpos)])
         n = render_trajectory(scene.model, qpos, args.video, fps=args.fps, size=args.size,
                               camera=args.camera, progress=not args.quiet)

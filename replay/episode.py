@@ -99,6 +99,13 @@ def trial_config(cfg: dict, spec: TrialSpec) -> dict:
     return cfg
 
 
+def trial_scene(cfg: dict, spec: TrialSpec):
+    """The (cached) scene a trial runs in."""
+    from khepera_mj.sim import make_scene
+    from evolve.evaluate import sim_config
+    return make_scene(spec.maze, spec.drive, sim_config(trial_config(cfg, spec)).timestep)
+
+
 def run_trial(cfg: dict, controller: Controller, spec: TrialSpec) -> Recording:
     """Run one trial and record it; ``cfg`` is the resolved config of the controller's run."""
     cfg = trial_config(cfg, spec)

@@ -196,7 +196,7 @@ def naive(drive: str, steps: int, robots: int, reps: int) -> float:
 def generation_time(kind: str, pool, drive: str, early_stop: bool, fraction: float,
                     reps: int) -> float:
     """Seconds for one generation's evaluation on ``pool`` (scaled from ``fraction`` of it)."""
-    from evolve.evaluate import chunks, concat_results, run_chunk
+    from evolve.evaluate import chunk_calls, concat_results, run_chunk
     cfg = copy.deepcopy(load_config(kind))
     cfg["sim"]["drive"] = drive
     cfg["sim"]["stop_on_goal"] = early_stop
@@ -207,12 +207,8 @@ def generation_time(kind: str, pool, drive: str, early_stop: bool, fraction: flo
     pop = max(1, int(round(cfg["ga"]["population"] * fraction)))
     bits = _genomes(ev, pop, seed=1)
     trials = trial_table(0, 0, 0, pop, ev.task.n_epochs, ev.task.trials)
-    calls = []
-    for sl in chunks(len(trials), cfg["eval"]["batch_size"], getattr(pool, "workers", 1)):  # noqa
-        part = trials.take(sl)
-        rows, local = np.unique(part.individual, return_inverse=True)
-        part.individual = local
-        calls.append((context, bits[rows], part))
+    calls = chunk_calls(context, bits, trials, cfg["eval"]["batch_size"],
+                        getattr(pool, "workers", 1))
 
     def once():
         t = time.perf_counter()

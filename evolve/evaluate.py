@@ -89,6 +89,19 @@ def chunks(n: int, batch_size: int, workers: int = 1) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
+def chunk_calls(context: dict, genomes: np.ndarray, trials: Trials, batch_size: int,
+                workers: int = 1) -> list[tuple]:
+    """``run_chunk`` calls for a population's trials: each chunk carries only the genome rows
+    its trials use, with ``individual`` re-indexed into them."""
+    calls = []
+    for sl in chunks(len(trials), batch_size, workers):
+        part = trials.take(sl)
+        rows, local = np.unique(part.individual, return_inverse=True)
+        part.individual = local
+        calls.append((context, genomes[rows], part))
+    return calls
+
+
 class Evaluator:
     """Scene, genome layout and task of one run; runs batches of trials closed-loop."""
 

@@ -33,8 +33,8 @@ import numpy as np
 from khepera_mj.controller import Controller, load_controller, save_controller
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
 from evolve import config as config_mod
-from evolve.evaluate import (EVOLVE, POST_EVAL, Evaluator, chunks, concat_results, make_context,
-                             run_chunk, trial_table)
+from evolve.evaluate import (EVOLVE, POST_EVAL, Evaluator, chunk_calls, concat_results,
+                             make_context, run_chunk, trial_table)
 from evolve.ga import GA, GAState
 
 CHECKPOINT = "checkpoint.npz"
@@ -193,13 +193,8 @@ class Run:
         task = self.task
         trials = trial_table(self.cfg["ga"]["seed"], EVOLVE, generation, len(population),
                              task.n_epochs, task.trials)
-        calls = []
-        workers = getattr(pool, "workers", 1)
-        for sl in chunks(len(trials), self.cfg["eval"]["batch_size"], workers):
-            part = trials.take(sl)
-            rows, local = np.unique(part.individual, return_inverse=True)
-            part.individual = local
-            calls.append((self.context, population[rows], part))
+        calls = chunk_calls(self.context, population, trials, self.cfg["eval"]["batch_size"],
+                            getattr(pool, "workers", 1))
         res = concat_results(pool.map(run_chunk, calls))
         return task.fitness(trials.individual, trials.epoch, res, len(population))
 

@@ -271,7 +271,7 @@ def _compare_flat(args) -> int:
 def _cmd_reproduce(args) -> int:
     summary = reproduce(Path(args.out), args.seeds, args.workers, args.exp1_generations,
                         args.long, args.quiet > 0, args.population, args.exp2_generations,
-                        args.grid)
+                        args.grid, args.trial_steps)
     _say(args, json.dumps({k: summary[k] for k in ("exp1", "exp2")}, indent=1),
          f"wrote {Path(args.out) / 'summary.json'}")
     return 0
@@ -763,6 +763,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a smaller population, to try it quickly (default: the configs', 80)")
     p2.add_argument("--grid", type=POSITIVE, default=21,
                     help="analysis grid cells per side (default 21)")
+    p2.add_argument("--trial-steps", type=POSITIVE, metavar="N",
+                    help="shorter trials, to try the pipeline quickly (default: the configs', "
+                         "1000 control steps)")
     _quiet_options(p2, "the progress messages")
     p2.set_defaults(func=_cmd_reproduce)
 

@@ -31,7 +31,7 @@ from replay.plots import plot_compare_flat
 
 def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
             lower: Path | None = None, checkpoints: tuple[int, ...] = (),
-            population: int | None = None) -> None:
+            population: int | None = None, steps: int | None = None) -> None:
     """Run (or resume) to ``generations``, keeping post-evaluations at ``checkpoints``."""
     for g in sorted(set(checkpoints) | {generations}):
         if g > generations:
@@ -42,6 +42,8 @@ def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: 
         cfg = load_config(experiment).replace(ga={"generations": g, "seed": seed})
         if population is not None:
             cfg = cfg.replace(ga={"population": population, "parents": max(1, population // 4)})
+        if steps is not None:
+            cfg = cfg.replace(fitness={"steps": steps})
         if not quiet:
             print(f"[reproduce] {out}: to generation {g}", file=sys.stderr, flush=True)
         run = Run(cfg, out, resume=True, lower=None if lower is None else resolve_lower(lower))
@@ -83,27 +85,41 @@ def _stats(values):
 
 def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 100,
               long: bool = False, quiet: bool = False, population: int | None = None,
-              exp2_generations: int | None = None, grid: int = 21) -> dict:
+              exp2_generations: int | None = None, grid: int = 21,
+              trial_steps: int | None = None) -> dict:
+    """The study, in the order that gives the most for the compute spent: every seed of a stage
+    reaches a mark before any seed goes past it, so a study stopped early has whole rows."""
     out.mkdir(parents=True, exist_ok=True)
     seed_list = list(range(1, seeds + 1))
     exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
     for s, run in zip(seed_list, exp1):
-        _evolve("tmaze", run, exp1_generations, s, workers, quiet, population=population)
+        _evolve("tmaze", run, exp1_generations, s, workers, quiet, population=population,
+                steps=trial_steps)
     lower = _choose_lower(exp1)
-    marks = (24, 50, 200) if long else (24, 50)
+    marks = (24, 50)
     if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline
         marks = tuple(m for m in marks if m < exp2_generations) + (exp2_generations,)
-    g2 = max(marks)
+    long_marks = (200,) if long and max(marks) < 200 else ()
     noise_cfg = out / "eight-goal-noise.toml"
     atomic_write_text(noise_cfg, '[experiment]\nkind = "eight-goal"\nname = "eight-goal-noise"\n'
                                  '[sim]\nmotor_noise = true\n')
     exp2 = [out / "exp2" / f"seed{s}" for s in seed_list]
     noisy = [out / "exp2-noise" / f"seed{s}" for s in seed_list]
-    for s, run in zip(seed_list, exp2):
-        _evolve("eight-goal", run, g2, s, workers, quiet, lower, marks, population)
-    for s, run in zip(seed_list, noisy):
-        _evolve(noise_cfg, run, g2, s, workers, quiet, lower, marks, population)
+    stages = (("eight-goal", exp2), (noise_cfg, noisy))
+    all_marks = marks + long_marks
+
+    def to(g):
+        for experiment, runs in stages:
+            for s, run in zip(seed_list, runs):
+                _evolve(experiment, run, g, s, workers, quiet, lower, all_marks, population,
+                        trial_steps)
+
+    for g in marks:
+        to(g)
+    # the figures, experiment 3 and the three arms are the paper's, at the last short mark
     analyses = _analyses(out, lower, exp2, workers, quiet, grid)
+    for g in long_marks:
+        to(g)
     summary = {"seeds": seed_list, "lower": str(lower),
                "exp1": {"first_generation_turning": _stats([_first_generation_turning(r)
                                                             for r in exp1]),
@@ -111,7 +127,7 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
                "exp2": {}, **analyses}
     for name, runs in (("no_motor_noise", exp2), ("motor_noise", noisy)):
         summary["exp2"][name] = {}
-        for g in marks:
+        for g in all_marks:
             posts = [json.loads((r / f"post_eval_gen{g}.json").read_text()) for r in runs]
             summary["exp2"][name][str(g)] = {
                 "goals_found": _stats([p["goals_found"] for p in posts]),
@@ -123,24 +139,35 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
 
 def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool,
               grid: int = 21) -> dict:
+    """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
+    goals; experiment 3 (Figure 6) on every experiment-2 run, in ``exp3/seedS``, with the
+    figure of the best one copied to ``fig6.png``; the three-arm comparison."""
     best = max(exp2, key=lambda r: (json.loads((r / "post_eval.json").read_text())
                                     ["stable_goals"], str(r)))
-    jobs = [("control-phase", lower, "fig3"), ("task-phase", best, "fig5"),
-            ("retention", best, "fig6")]
+    jobs = [("control-phase", lower, out / "fig3.png", out / "control_phase.json"),
+            ("task-phase", best, out / "fig5.png", out / "task_phase.json")]
+    jobs += [("retention", run, out / "exp3" / f"{run.name}.png",
+              out / "exp3" / f"{run.name}.json") for run in exp2]
     result = {"exp2_analysed": str(best)}
-    for name, run, fig in jobs:
-        js = out / f"{name.replace('-', '_')}.json"
+    for name, run, fig, js in jobs:
         if not js.exists():
             if not quiet:
                 print(f"[reproduce] {name} on {run}", file=sys.stderr, flush=True)
+            fig.parent.mkdir(parents=True, exist_ok=True)
             try:
                 with make_pool(workers, None) as pool:
-                    analysis.analyze(name, run, pool, grid=grid, out=out / f"{fig}.png",
-                                     json_path=js, force=True)  # a rerun redoes it
+                    analysis.analyze(name, run, pool, grid=grid, out=fig, json_path=js,
+                                     force=True)  # a rerun redoes it
             except ValueError as e:  # e.g. no stable set to test for retention
-                result[name] = {"error": str(e)}
-                continue
-        result[name] = json.loads(js.read_text())
+                atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
+        data = json.loads(js.read_text())
+        if name == "retention":
+            result.setdefault("retention", {})[run.name] = data
+        else:
+            result[name] = data
+    fig6 = out / "exp3" / f"{best.name}.png"
+    if fig6.exists():
+        atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
     js = out / "compare_flat.json"
     if not js.exists():
         summary, _ = analysis.compare_flat(exp2, lambda: make_pool(workers, None),

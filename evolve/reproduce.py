@@ -7,8 +7,15 @@ carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
   exp2/seedS             experiment 2 on the chosen lower level, no motor noise, post-evaluated at
                          generations 24 and 50 (and 200 with ``--long``)
   exp2-noise/seedS       the same with motor noise
-  exp2/seedS-flat        the flat network of the same size, same budget and seed (compare-flat)
+  exp2/seedS-flat        the three-arm comparison's flat arms beside each experiment-2 run, same
+  exp2/seedS-flat-pretrained   population, generations and seed (compare-flat)
+  exp3/seedS.json, .png  experiment 3 on each experiment-2 run at generation 50
   fig3.png, fig5.png, fig6.png, compare_flat.png and their JSON, summary.json
+
+The order: experiment 1; experiment 2 to 24 then 50 generations (every seed reaching a mark
+before any goes past it); Figures 3, 5 and 6 and experiment 3; the same with motor noise; the
+three arms; then, with ``--long``, both experiment-2 stages to 200. A study stopped at any
+point has whole rows.
 
 The lower level for experiment 2 is the experiment-1 run that turns left and right in its
 post-evaluation with the fewest wall contacts (ties: the higher fitness), as the paper used one
@@ -87,8 +94,9 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
               long: bool = False, quiet: bool = False, population: int | None = None,
               exp2_generations: int | None = None, grid: int = 21,
               trial_steps: int | None = None) -> dict:
-    """The study, in the order that gives the most for the compute spent: every seed of a stage
-    reaches a mark before any seed goes past it, so a study stopped early has whole rows."""
+    """The study, in the order that gives the most for the compute spent: each stage's seeds
+    reach a mark before any of them goes past it, and the rows the paper reports at 50
+    generations come before those at 200, so that a study stopped early has whole rows."""
     out.mkdir(parents=True, exist_ok=True)
     seed_list = list(range(1, seeds + 1))
     exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
@@ -100,26 +108,27 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline
         marks = tuple(m for m in marks if m < exp2_generations) + (exp2_generations,)
     long_marks = (200,) if long and max(marks) < 200 else ()
+    all_marks = marks + long_marks
     noise_cfg = out / "eight-goal-noise.toml"
     atomic_write_text(noise_cfg, '[experiment]\nkind = "eight-goal"\nname = "eight-goal-noise"\n'
                                  '[sim]\nmotor_noise = true\n')
     exp2 = [out / "exp2" / f"seed{s}" for s in seed_list]
     noisy = [out / "exp2-noise" / f"seed{s}" for s in seed_list]
-    stages = (("eight-goal", exp2), (noise_cfg, noisy))
-    all_marks = marks + long_marks
 
-    def to(g):
-        for experiment, runs in stages:
-            for s, run in zip(seed_list, runs):
-                _evolve(experiment, run, g, s, workers, quiet, lower, all_marks, population,
-                        trial_steps)
+    def to(g, experiment, runs):
+        for s, run in zip(seed_list, runs):
+            _evolve(experiment, run, g, s, workers, quiet, lower, all_marks, population,
+                    trial_steps)
 
     for g in marks:
-        to(g)
-    # the figures, experiment 3 and the three arms are the paper's, at the last short mark
-    analyses = _analyses(out, lower, exp2, workers, quiet, grid)
+        to(g, "eight-goal", exp2)
+    analyses = _analyses(out, lower, exp2, workers, quiet, grid, max(marks))
+    for g in marks:
+        to(g, noise_cfg, noisy)
+    analyses["compare_flat"] = _compare_flat(out, exp2, workers, quiet)  # the three arms at 50
     for g in long_marks:
-        to(g)
+        to(g, "eight-goal", exp2)
+        to(g, noise_cfg, noisy)
     summary = {"seeds": seed_list, "lower": str(lower),
                "exp1": {"first_generation_turning": _stats([_first_generation_turning(r)
                                                             for r in exp1]),
@@ -137,12 +146,12 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     return summary
 
 
-def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool,
-              grid: int = 21) -> dict:
+def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, grid: int,
+              mark: int) -> dict:
     """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
-    goals; experiment 3 (Figure 6) on every experiment-2 run, in ``exp3/seedS``, with the
-    figure of the best one copied to ``fig6.png``; the three-arm comparison."""
-    best = max(exp2, key=lambda r: (json.loads((r / "post_eval.json").read_text())
+    goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in ``exp3/seedS``, with the
+    figure of the best one copied to ``fig6.png``."""
+    best = max(exp2, key=lambda r: (json.loads((r / f"post_eval_gen{mark}.json").read_text())
                                     ["stable_goals"], str(r)))
     jobs = [("control-phase", lower, out / "fig3.png", out / "control_phase.json"),
             ("task-phase", best, out / "fig5.png", out / "task_phase.json")]
@@ -168,11 +177,15 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool,
     fig6 = out / "exp3" / f"{best.name}.png"
     if fig6.exists():
         atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
+    return result
+
+
+def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> dict:
+    """The hierarchical network against the two flat arms, each evolved beside its run."""
     js = out / "compare_flat.json"
     if not js.exists():
         summary, _ = analysis.compare_flat(exp2, lambda: make_pool(workers, None),
                                            progress=not quiet)
         plot_compare_flat(summary, out / "compare_flat.png")
         atomic_write_text(js, json.dumps(summary, indent=1) + "\n")
-    result["compare_flat"] = json.loads(js.read_text())
-    return result
+    return json.loads(js.read_text())

@@ -42,7 +42,7 @@ from evolve.evaluate import Evaluator  # noqa: E402
 from evolve.pool import DEFAULT_CONNECT_TIMEOUT_S, PoolError, WorkerError, WorkerLost, \
     check_memory, make_pool, worker_memory_mb  # noqa: E402
 from evolve.records import RecordsError, RunDatabase, find_runs  # noqa: E402
-from evolve.reproduce import reproduce  # noqa: E402
+from evolve.reproduce import format_summary, reproduce, summarize  # noqa: E402
 from evolve.run import Run, RunError, is_run_folder, load_run, read_run_config, resolve_lower, \
     run_name  # noqa: E402
 
@@ -269,11 +269,16 @@ def _compare_flat(args) -> int:
 
 # ---------------------------------------------------------------------- reproduce, bench
 def _cmd_reproduce(args) -> int:
-    summary = reproduce(Path(args.out), args.seeds, args.workers, args.exp1_generations,
-                        args.long, args.quiet > 0, args.population, args.exp2_generations,
-                        args.grid, args.trial_steps)
-    _say(args, json.dumps({k: summary[k] for k in ("exp1", "exp2")}, indent=1),
-         f"wrote {Path(args.out) / 'summary.json'}")
+    out = Path(args.out)
+    if args.summary:
+        if not out.is_dir():
+            raise UsageError(f"{out}: no study there; give the --out of a khepera reproduce")
+        summary = summarize(out, args.seeds)
+    else:
+        summary = reproduce(out, args.seeds, args.workers, args.exp1_generations, args.long,
+                            args.quiet > 0, args.population, args.exp2_generations, args.grid,
+                            args.trial_steps)
+    _say(args, format_summary(summary), f"wrote {out / 'summary.json'}")
     return 0
 
 
@@ -766,6 +771,9 @@ def build_parser() -> argparse.ArgumentParser:
     p2.add_argument("--trial-steps", type=POSITIVE, metavar="N",
                     help="shorter trials, to try the pipeline quickly (default: the configs', "
                          "1000 control steps)")
+    p2.add_argument("--summary", action="store_true",
+                    help="run nothing: write summary.json from the parts of the study that are "
+                         "done, and print it (default off)")
     _quiet_options(p2, "the progress messages")
     p2.set_defaults(func=_cmd_reproduce)
 

@@ -74,8 +74,7 @@ def _choose_lower(runs: list[Path]) -> Path:
 def _first_generation_turning(run: Path) -> int | None:
     """First generation whose best individual turned correctly in all its trials of both epochs
     without touching a wall (from history.csv)."""
-    import csv
-    for r in csv.DictReader(open(run / "history.csv")):
+    for r in _history(run):
         if float(r["best_left_turns"]) == 1 and float(r["best_right_turns"]) == 1 \
                 and int(r["best_collisions"]) == 0:
             return int(r["generation"])
@@ -129,21 +128,122 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     for g in long_marks:
         to(g, "eight-goal", exp2)
         to(g, noise_cfg, noisy)
-    summary = {"seeds": seed_list, "lower": str(lower),
-               "exp1": {"first_generation_turning": _stats([_first_generation_turning(r)
-                                                            for r in exp1]),
-                        "generations": exp1_generations},
-               "exp2": {}, **analyses}
-    for name, runs in (("no_motor_noise", exp2), ("motor_noise", noisy)):
-        summary["exp2"][name] = {}
-        for g in all_marks:
-            posts = [json.loads((r / f"post_eval_gen{g}.json").read_text()) for r in runs]
-            summary["exp2"][name][str(g)] = {
-                "goals_found": _stats([p["goals_found"] for p in posts]),
-                "stable_goals": _stats([p["stable_goals"] for p in posts]),
-                "seeds_with_6_stable": sum(p["stable_goals"] >= 6 for p in posts)}
+    return summarize(out, seeds)
+
+
+def _history(run: Path) -> list[dict]:
+    import csv
+    path = run / "history.csv"
+    return list(csv.DictReader(open(path))) if path.exists() else []
+
+
+def _read(path: Path):
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def summarize(out: Path, seeds: int = 5) -> dict:
+    """Every number REPRODUCTION.md reports, from whatever part of the study under ``out`` is
+    done (a stage or mark not reached yet is left out); written to ``out/summary.json``.
+    "Generation G" of a history is its G-th evaluated generation (row G - 1), the one a
+    G-generation run ends with and post-evaluates."""
+    seed_list = list(range(1, seeds + 1))
+    summary: dict = {"seeds": seed_list}
+    exp1 = {}
+    for s in seed_list:
+        run = out / "exp1" / f"seed{s}"
+        hist, post = _history(run), _read(run / "post_eval.json")
+        if not hist:
+            continue
+        exp1[s] = {"generations": len(hist), "first_generation_turning":
+                   _first_generation_turning(run),
+                   "best_fitness": {g: float(hist[g - 1]["best"]) for g in (1, 10, 30, 100)
+                                    if g <= len(hist)}}
+        if post is not None:
+            exp1[s]["post_eval"] = {e: {"turn_success": post[e]["turn_success"],
+                                        "collisions": post[e]["collisions"]}
+                                    for e in ("left", "right")}
+    if exp1:
+        summary["exp1"] = {"seeds": exp1, "first_generation_turning": _stats(
+            [r["first_generation_turning"] for r in exp1.values()])}
+        for g in (1, 10, 30, 100):
+            vals = [r["best_fitness"].get(g) for r in exp1.values()]
+            if None not in vals:
+                summary["exp1"][f"best_fitness_gen{g}"] = _stats(vals)
+    lower = _read(out / "exp2" / "seed1" / "lower.json")
+    if lower is not None:
+        summary["lower"] = lower.get("provenance", {})
+    for name, stage in (("no_motor_noise", "exp2"), ("motor_noise", "exp2-noise")):
+        rows = {}
+        marks = sorted(int(p.stem.removeprefix("post_eval_gen"))
+                       for p in (out / stage / "seed1").glob("post_eval_gen*.json"))
+        for g in marks:
+            per_seed = {}
+            for s in seed_list:
+                run = out / stage / f"seed{s}"
+                post, hist = _read(run / f"post_eval_gen{g}.json"), _history(run)
+                if post is None or len(hist) < g:
+                    continue
+                h = hist[g - 1]
+                per_seed[s] = {"best_goals_found": int(float(h["best_goals_found"])),
+                               "best_goals_every_trial": int(float(h["best_goals_every_trial"])),
+                               "goals_found": post["goals_found"],
+                               "stable_goals": post["stable_goals"], "stable": post["stable"]}
+            if len(per_seed) == len(seed_list):  # only whole rows
+                rows[str(g)] = {"seeds": per_seed, "seeds_with_6_stable": sum(
+                    r["stable_goals"] >= 6 for r in per_seed.values())}
+                for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
+                          "stable_goals"):
+                    rows[str(g)][k] = _stats([r[k] for r in per_seed.values()])
+        if rows:
+            summary.setdefault("exp2", {})[name] = rows
+    for key, fname in (("control_phase", "control_phase.json"), ("task_phase", "task_phase.json"),
+                       ("compare_flat", "compare_flat.json")):
+        data = _read(out / fname)
+        if data is not None:
+            summary[key] = data
+    exp3 = {}
+    for s in seed_list:
+        r = _read(out / "exp3" / f"seed{s}.json")
+        if r is not None:
+            exp3[s] = r if "error" in r else {
+                "stable_goals_original": r["stable_goals_original"],
+                "scales": {f: {k: v[k] for k in ("retained", "of", "fraction")}
+                           for f, v in r["scales"].items()},
+                "changes": [f"{x['original']}->{x['enlarged']}" for x in r["sets"]]}
+    if exp3:
+        summary["exp3"] = exp3
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _range(st: dict) -> str:
+    if st["median"] is None:
+        return "none"
+    return f"{st['median']:g} ({st['min']:g}-{st['max']:g})"
+
+
+def format_summary(summary: dict) -> str:
+    """The study's headline numbers, one line each, for the terminal."""
+    lines = []
+    e1 = summary.get("exp1")
+    if e1:
+        st = e1["first_generation_turning"]
+        lines.append(f"experiment 1: {len(e1['seeds'])} seeds; turning both ways at generation "
+                     f"{_range(st)} in {st['n']} of {st['of']}")
+    for name, rows in summary.get("exp2", {}).items():
+        for g, r in rows.items():
+            lines.append(f"experiment 2, {name.replace('_', ' ')}, generation {g}: found "
+                         f"{_range(r['goals_found'])}, stable {_range(r['stable_goals'])}; "
+                         f"{r['seeds_with_6_stable']} of {len(r['seeds'])} seeds with >= 6 stable")
+    for s, r in summary.get("exp3", {}).items():
+        lines.append(f"experiment 3, seed {s}: " + (r["error"] if "error" in r else
+                     f"{r['scales']['2']['retained']} of {r['scales']['2']['of']} stable sets "
+                     f"keep their goal at scale 2"))
+    cf = summary.get("compare_flat")
+    if cf:
+        lines.append("three arms, stable goals (median): " + ", ".join(
+            f"{a} {cf[f'{a}_stable_goals_median']:g}" for a in cf["arms"]))
+    return "\n".join(lines) or "nothing of the study is done yet"
 
 
 def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, grid: int,

@@ -761,7 +761,7 @@ def build_parser() -> argparse.ArgumentParser:
     p2.add_argument("--exp1-generations", type=POSITIVE, default=100,
                     help="experiment 1's generations (default 100)")
     p2.add_argument("--long", action="store_true",
-                    help="experiment 2 to 200 generations (default off: 50)")
+                    help="experiment 2 on to 100 and 200 generations (default off: 50)")
     p2.add_argument("--exp2-generations", type=POSITIVE,
                     help="a shorter experiment 2 (default 50)")
     p2.add_argument("--population", type=_at_least(2),

@@ -5,7 +5,7 @@ carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
 
   exp1/seedS             experiment 1, ``--exp1-generations`` (default 100)
   exp2/seedS             experiment 2 on the chosen lower level, no motor noise, post-evaluated at
-                         generations 24 and 50 (and 200 with ``--long``)
+                         generations 24 and 50 (and 100 and 200 with ``--long``)
   exp2-noise/seedS       the same with motor noise
   exp2/seedS-flat        the three-arm comparison's flat arms beside each experiment-2 run, same
   exp2/seedS-flat-pretrained   population, generations and seed (compare-flat)
@@ -106,7 +106,8 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     marks = (24, 50)
     if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline
         marks = tuple(m for m in marks if m < exp2_generations) + (exp2_generations,)
-    long_marks = (200,) if long and max(marks) < 200 else ()
+    # 100: the beyond-the-paper variants' baseline (khepera beyond)
+    long_marks = tuple(m for m in (100, 200) if long and m > max(marks))
     all_marks = marks + long_marks
     noise_cfg = out / "eight-goal-noise.toml"
     atomic_write_text(noise_cfg, '[experiment]\nkind = "eight-goal"\nname = "eight-goal-noise"\n'

@@ -39,7 +39,8 @@ from replay.plots import plot_compare_flat
 def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
             lower: Path | None = None, checkpoints: tuple[int, ...] = (),
             population: int | None = None, steps: int | None = None) -> None:
-    """Run (or resume) to ``generations``, keeping post-evaluations at ``checkpoints``."""
+    """Run (or resume) to ``generations``, keeping the post-evaluation and the controller at
+    each of ``checkpoints`` (``post_eval_genG.json``, ``best_genG.json``)."""
     for g in sorted(set(checkpoints) | {generations}):
         if g > generations:
             continue
@@ -58,6 +59,9 @@ def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: 
             with make_pool(workers, None) as pool:
                 run.evolve(pool)
         run.post_evaluate()
+        # the controller post-evaluated, kept beside its post-evaluation (the marker of a mark
+        # done, so written last): a run carried on past a mark can still be analysed at it
+        atomic_write_bytes(out / f"best_gen{g}.json", (out / "best.json").read_bytes())
         atomic_write_bytes(kept, (out / "post_eval.json").read_bytes())
 
 

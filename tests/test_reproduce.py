@@ -20,6 +20,8 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(tmp_path):
         for s in (1, 2):
             post = json.loads((out / stage / f"seed{s}" / "post_eval_gen2.json").read_text())
             assert post["generation"] == 1 and len(post["sets"]) == 12
+            best = json.loads((out / stage / f"seed{s}" / "best_gen2.json").read_text())
+            assert best["provenance"]["generation"] == 1
     for name in ("no_motor_noise", "motor_noise"):
         assert summary["exp2"][name]["2"]["goals_found"]["of"] == 2
     # experiment 3 on every experiment-2 seed: a result, or the reason there is none

@@ -281,12 +281,13 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                             f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
                             for k, v in result["order"].items())
     else:
-        post = base / "post_eval.json"
+        post = _own_post_eval(base, controller)
         if generation is not None:  # a past individual: its own post-evaluation
             post_sets = post_evaluate(cfg, controller, lower)["sets"]
-        elif not post.exists():
-            raise RunError(f"{post}: missing; run khepera evolve --out {base} --post-eval-only "
-                           f"first")
+        elif post is None:
+            post = base / "post_eval.json"
+            raise RunError(f"{post}: missing, or of another generation; run khepera evolve "
+                           f"--out {base} --post-eval-only first")
         else:
             post_sets = json.loads(post.read_text())["sets"]
         sets = [s["set"] for s in post_sets if s["stable"]]
@@ -308,6 +309,17 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     result.setdefault("controller", controller.provenance)
     atomic_write_text(js, json.dumps(result, indent=1) + "\n")
     return result, summary, paths
+
+
+def _own_post_eval(base: Path, controller: Controller) -> Path | None:
+    """The post-evaluation of this controller's generation: the run's ``post_eval.json``, or
+    the one ``khepera reproduce`` kept beside a mark's controller (``post_eval_genG.json``
+    beside ``best_genG.json``, generation G - 1 counted from 0)."""
+    g = controller.provenance.get("generation")
+    for path in (base / "post_eval.json", base / f"post_eval_gen{(g or 0) + 1}.json"):
+        if path.exists() and json.loads(path.read_text()).get("generation") == g:
+            return path
+    return None
 
 
 def _fmt(t: dict) -> str:

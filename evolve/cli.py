@@ -35,6 +35,7 @@ from replay.annotate import Annotations  # noqa: E402
 from replay.video import MAX_SIZE, RenderError, render_trajectory  # noqa: E402
 from replay.viewer import KEYS_HELP, NoDisplayError, check_display, view  # noqa: E402
 from evolve import analysis, bench  # noqa: E402
+from evolve import beyond as beyond_mod  # noqa: E402
 from evolve import boundary  # noqa: E402
 from evolve import config as config_mod  # noqa: E402
 from evolve.episodes import default_seed, trial_spec, write_episode  # noqa: E402
@@ -279,6 +280,20 @@ def _cmd_reproduce(args) -> int:
                             args.quiet > 0, args.population, args.exp2_generations, args.grid,
                             args.trial_steps)
     _say(args, format_summary(summary), f"wrote {out / 'summary.json'}")
+    return 0
+
+
+def _cmd_beyond(args) -> int:
+    options = dict(configs=Path(args.configs), seeds=args.seeds, workers=args.workers,
+                   quiet=args.quiet > 0, population=args.population,
+                   trial_steps=args.trial_steps, shrink=args.shrink,
+                   grids=boundary.parse_grids(args.grids))
+    if args.summary:
+        summary = beyond_mod.summarize(beyond_mod.Study(Path(args.out), Path(args.study),
+                                                        **options))
+    else:
+        summary = beyond_mod.beyond(Path(args.out), Path(args.study), **options)
+    _say(args, beyond_mod.format_summary(summary), f"wrote {Path(args.out) / 'summary.json'}")
     return 0
 
 
@@ -763,7 +778,8 @@ def build_parser() -> argparse.ArgumentParser:
     p2.add_argument("--long", action="store_true",
                     help="experiment 2 on to 100 and 200 generations (default off: 50)")
     p2.add_argument("--exp2-generations", type=POSITIVE,
-                    help="a shorter experiment 2 (default 50)")
+                    help="a shorter experiment 2, post-evaluated half-way and at its end "
+                         "(default 50: at 24 and 50)")
     p2.add_argument("--population", type=_at_least(2),
                     help="a smaller population, to try it quickly (default: the configs', 80)")
     p2.add_argument("--grid", type=POSITIVE, default=21,
@@ -776,6 +792,31 @@ def build_parser() -> argparse.ArgumentParser:
                          "done, and print it (default off)")
     _quiet_options(p2, "the progress messages")
     p2.set_defaults(func=_cmd_reproduce)
+
+    by = sub.add_parser("beyond", help="the beyond-the-paper study of BEYOND.md, on a study of "
+                                       "khepera reproduce (resumable)")
+    by.add_argument("--study", metavar="DIR", default="results/study",
+                    help="the khepera reproduce --long study it builds on: its lower level and "
+                         "its experiment-2 runs as the baseline (default results/study)")
+    by.add_argument("--out", metavar="DIR", default="results/beyond",
+                    help="folder (default results/beyond)")
+    by.add_argument("--configs", metavar="DIR", default=str(beyond_mod.CONFIGS),
+                    help="the beyond-the-paper configs (default examples/beyond)")
+    by.add_argument("--seeds", type=POSITIVE, default=5, help="seeds per experiment (default 5)")
+    by.add_argument("--workers", type=POSITIVE, help="worker processes (default: one per core)")
+    by.add_argument("--population", type=_at_least(2),
+                    help="a smaller population, to try it quickly (default: the configs', 80)")
+    by.add_argument("--trial-steps", type=POSITIVE, metavar="N",
+                    help="shorter trials, to try the pipeline quickly (default: the configs')")
+    by.add_argument("--shrink", type=POSITIVE, default=1, metavar="N",
+                    help="divide every generation count by N, to try the pipeline (default 1)")
+    by.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
+                    help="boundary-dimension's grids (default %(default)s)")
+    by.add_argument("--summary", action="store_true",
+                    help="run nothing: write summary.json from the parts that are done, and "
+                         "print it (default off)")
+    _quiet_options(by, "the progress messages")
+    by.set_defaults(func=_cmd_beyond)
 
     b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")
     b.add_argument("--quick", action="store_true",

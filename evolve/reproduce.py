@@ -38,7 +38,8 @@ from replay.plots import plot_compare_flat
 
 def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
             lower: Path | None = None, checkpoints: tuple[int, ...] = (),
-            population: int | None = None, steps: int | None = None) -> None:
+            population: int | None = None, steps: int | None = None,
+            tag: str = "reproduce") -> None:
     """Run (or resume) to ``generations``, keeping the post-evaluation and the controller at
     each of ``checkpoints`` (``post_eval_genG.json``, ``best_genG.json``)."""
     for g in sorted(set(checkpoints) | {generations}):
@@ -53,7 +54,7 @@ def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: 
         if steps is not None:
             cfg = cfg.replace(fitness={"steps": steps})
         if not quiet:
-            print(f"[reproduce] {out}: to generation {g}", file=sys.stderr, flush=True)
+            print(f"[{tag}] {out}: to generation {g}", file=sys.stderr, flush=True)
         run = Run(cfg, out, resume=True, lower=None if lower is None else resolve_lower(lower))
         if not run.finished:
             with make_pool(workers, None) as pool:
@@ -108,8 +109,8 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
                 steps=trial_steps)
     lower = _choose_lower(exp1)
     marks = (24, 50)
-    if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline
-        marks = tuple(m for m in marks if m < exp2_generations) + (exp2_generations,)
+    if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline: its half
+        marks = tuple(sorted({max(1, exp2_generations // 2), exp2_generations}))  # and its end
     # 100: the beyond-the-paper variants' baseline (khepera beyond)
     long_marks = tuple(m for m in (100, 200) if long and m > max(marks))
     all_marks = marks + long_marks

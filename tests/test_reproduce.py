@@ -1,6 +1,8 @@
-"""`khepera reproduce` on a tiny budget: every stage, figure and record of the study, in whole
-rows, and a second call that resumes instead of redoing."""
+"""`khepera reproduce` and `khepera beyond` on a tiny budget: every stage, figure and record of
+the two studies, and second calls that resume instead of redoing."""
 import json
+
+import pytest
 
 from tests.cli_helper import khepera
 
@@ -9,17 +11,25 @@ STUDY = ("reproduce", "--seeds", "2", "--exp1-generations", "1", "--exp2-generat
          "--population", "4", "--trial-steps", "60", "--grid", "3", "--workers", "1", "--silent")
 
 
-def test_reproduce_runs_every_stage_and_a_second_call_resumes(tmp_path):
-    out = tmp_path / "study"
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("studies") / "study"
     khepera(*STUDY, "--out", out, timeout=900)
+    return out
+
+
+def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
+    out = study
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seeds"] == [1, 2]
     assert summary["lower"]["experiment"] == "tmaze" and summary["lower"]["seed"] in {1, 2}
     assert set(summary["exp1"]["seeds"]) == {"1", "2"}
     for stage in ("exp2", "exp2-noise"):
         for s in (1, 2):
-            post = json.loads((out / stage / f"seed{s}" / "post_eval_gen2.json").read_text())
-            assert post["generation"] == 1 and len(post["sets"]) == 12
+            for g in (1, 2):  # --exp2-generations 2: half-way and the end
+                post = json.loads((out / stage / f"seed{s}" / f"post_eval_gen{g}.json")
+                                  .read_text())
+                assert post["generation"] == g - 1 and len(post["sets"]) == 12
             best = json.loads((out / stage / f"seed{s}" / "best_gen2.json").read_text())
             assert best["provenance"]["generation"] == 1
     for name in ("no_motor_noise", "motor_noise"):
@@ -54,3 +64,36 @@ def test_reproduce_summary_of_a_study_just_begun_and_of_none(tmp_path):
     assert r.stdout.startswith("nothing of the study is done yet")
     r = khepera("reproduce", "--summary", "--out", tmp_path / "none", check=False)
     assert r.returncode != 0 and "no study there" in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
+    out = study.parent / "beyond"
+    cmd = ("beyond", "--study", study, "--out", out, "--seeds", "1", "--population", "4",
+           "--trial-steps", "40", "--shrink", "100", "--grids", "5,9", "--workers", "1")
+    r = khepera(*cmd)
+    # the baseline's generation-200 analysis waits: this study stopped at generation 2
+    assert "best_gen2.json is not there yet" not in r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["retention"]) == {"baseline", "bottom-up-lower", "bottom-up-ir",
+                                         "multiscale"}
+    assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
+    assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
+    assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
+    best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
+    assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]
+    merged = (out / f"{best[0]}.toml").read_text()
+    assert 'name = "depth4"' in merged and "task_sets = 24" in merged
+    for depth in (3, 4):
+        assert (out / "boundary" / f"depth{depth}-seed1.png").read_bytes()[:4] == b"\x89PNG"
+    before = {p: p.read_bytes() for p in out.rglob("*.json")}
+    khepera(*cmd, "--silent")
+    assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
+    r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
+                "--shrink", "100")
+    assert r.stdout.startswith("retention, baseline, generation 100: stable goals")
+
+
+def test_beyond_without_its_study_says_what_to_run(tmp_path):
+    r = khepera("beyond", "--study", tmp_path / "none", "--out", tmp_path / "b", check=False)
+    assert r.returncode != 0 and len(r.stderr.splitlines()) == 1
+    assert "khepera reproduce --long" in r.stderr

@@ -1,0 +1,273 @@
+"""``khepera beyond``: the beyond-the-paper study of BEYOND.md, end to end and resumable.
+
+It builds on a study made by ``khepera reproduce --long`` (``--study``, default
+``results/study``): the lower level its experiment 2 used, and its experiment-2 runs as the
+top-down baseline, analysed at the controllers it keeps at generations 50, 100 and 200
+(``best_genG.json``). The experiments are the configs of ``examples/beyond`` (``--configs``).
+Under ``--out DIR`` (default ``results/beyond``), in this order, every seed of a stage reaching
+a mark before any goes past it, so that a study stopped early has whole rows:
+
+  1. retention: bottom-up-lower, bottom-up-ir and multiscale, seeds 1-5 to generation 100
+     (post-evaluated at 50 and 100) in VARIANT/seedS; the retention analysis (stable sets kept
+     at corridor scales 1.5, 2 and 3; scale 2 is experiment 3) of each at 100, and of the
+     baseline, in retention/NAME-seedS-genG.json and .png
+  2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
+     boundary/depth3-seedS.json and .png (two zooms on seed 1)
+  3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
+  4. sixteen-goals seeds 1-3 on to 200
+  5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100
+  6. the best retention variant (the highest median fraction kept at scale 2, then the most
+     median stable goals) seeds 1-5 on to 200, retention of it and of the baseline at 200
+  7. the sixteen-goals seed with the most stable goals at 200 on to 500
+  8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
+
+``--shrink N`` divides every generation count by N (at least 1) to try the pipeline; with
+``khepera reproduce --exp2-generations`` of 100/N it finds the baseline's marks.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import tomllib
+from pathlib import Path
+
+from khepera_mj.files import atomic_write_text
+from evolve import analysis, boundary
+from evolve.config import dumps_config, load_config
+from evolve.pool import make_pool
+from evolve.reproduce import _evolve, _range, _read, _stats
+from evolve.run import RunError
+
+VARIANTS = ("bottom-up-lower", "bottom-up-ir", "multiscale")
+THIRD_LEVEL = ("third-level", "two-level-same-neurons")
+CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
+
+
+class Study:
+    """One beyond-the-paper study: where it reads and writes, its budget, its helpers."""
+
+    def __init__(self, out: Path, study: Path, configs: Path = CONFIGS, seeds: int = 5,
+                 workers=None, quiet: bool = False, population: int | None = None,
+                 trial_steps: int | None = None, shrink: int = 1,
+                 grids=boundary.DEFAULT_GRIDS):
+        self.out, self.study, self.configs = Path(out), Path(study), Path(configs)
+        self.seeds = list(range(1, seeds + 1))
+        self.workers, self.quiet = workers, quiet
+        self.population, self.trial_steps, self.shrink = population, trial_steps, shrink
+        self.grids = tuple(grids)
+        lower = self.study / "exp2" / "seed1" / "lower.json"
+        if not lower.exists():
+            raise RunError(f"{lower}: missing; khepera beyond builds on a study: run khepera "
+                           f"reproduce --long --out {self.study} first (or give --study)")
+        self.lower = lower
+        for name in VARIANTS + THIRD_LEVEL + ("sixteen-goals",):
+            if not (self.configs / f"{name}.toml").exists():
+                raise RunError(f"{self.configs / name}.toml: missing; give --configs, the "
+                               f"folder of the beyond-the-paper configs (examples/beyond)")
+
+    def g(self, generations: int) -> int:
+        return max(1, generations // self.shrink)
+
+    def say(self, line: str) -> None:
+        if not self.quiet:
+            print(f"[beyond] {line}", file=sys.stderr, flush=True)
+
+    def config(self, name: str) -> Path:
+        return self.configs / f"{name}.toml"
+
+    def evolve(self, experiment, folder: str, seeds, generations: int, marks=()) -> None:
+        """Every seed of ``folder`` to each mark in turn (marks and ``generations`` unshrunk)."""
+        marks = sorted({self.g(m) for m in (*marks, generations)})
+        for m in marks:
+            for s in seeds:
+                _evolve(experiment, self.out / folder / f"seed{s}", m, s, self.workers,
+                        self.quiet, self.lower, tuple(marks), self.population,
+                        self.trial_steps, tag="beyond")
+
+    def analyse(self, kind: str, controller: Path | None, stem: Path, **options) -> dict | None:
+        """An analysis of one kept controller, written to STEM.json and STEM.png once; None
+        for a controller not there yet."""
+        js, fig = stem.with_suffix(".json"), stem.with_suffix(".png")
+        if controller is None:
+            return None
+        if not js.exists():
+            self.say(f"{kind} of {controller}")
+            js.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                with make_pool(self.workers, None) as pool:
+                    if kind == "boundary-dimension":
+                        boundary.analyze(controller, pool, grids=self.grids, out=fig,
+                                         json_path=js, force=True, **options)
+                    else:
+                        analysis.analyze(kind, controller, pool, out=fig, json_path=js,
+                                         force=True, **options)
+            except ValueError as e:  # e.g. no stable set to test for retention
+                atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
+        return json.loads(js.read_text())
+
+    def kept(self, run: Path, generations: int) -> Path | None:
+        """A run's controller kept at a mark; None (said) where the run has not reached it:
+        the baseline's analyses wait for the study, and a later call makes them."""
+        path = run / f"best_gen{self.g(generations)}.json"
+        if not path.exists():
+            self.say(f"{path} is not there yet (its run has not reached generation "
+                     f"{self.g(generations)}); its analysis waits for a later call")
+            return None
+        return path
+
+    def post(self, folder: str, s: int, generations: int) -> dict:
+        return json.loads((self.out / folder / f"seed{s}" /
+                           f"post_eval_gen{self.g(generations)}.json").read_text())
+
+    def retention(self, name: str, run: Path, s: int, generations: int) -> dict | None:
+        return self.analyse("retention", self.kept(run, generations),
+                            self.out / "retention" / f"{name}-seed{s}-gen{generations}")
+
+    def best_variant(self) -> str:
+        def key(v):
+            rs = [self.retention(v, self.out / v / f"seed{s}", s, 100) for s in self.seeds]
+            kept = [r["scales"]["2"]["fraction"] if "scales" in r else 0.0 for r in rs]
+            stable = [self.post(v, s, 100)["stable_goals"] for s in self.seeds]
+            return statistics.median(kept), statistics.median(stable), v
+        return max(VARIANTS, key=key)
+
+    def merged(self, base: str, variant: str) -> Path:
+        """``base``'s config with ``variant``'s changes to the network and fitness (its
+        experiment and GA tables left out), written to OUT/BASE-VARIANT.toml."""
+        changes = {k: v for k, v in tomllib.loads(self.config(variant).read_text()).items()
+                   if k in ("network", "fitness")}
+        cfg = load_config(self.config(base)).replace(
+            experiment={"name": f"{base}-{variant}"}, **changes)
+        path = self.out / f"{base}-{variant}.toml"
+        atomic_write_text(path, dumps_config(cfg))
+        return path
+
+
+def beyond(out: Path, study: Path, **options) -> dict:
+    st = Study(out, study, **options)
+    st.out.mkdir(parents=True, exist_ok=True)
+    baseline = [st.study / "exp2" / f"seed{s}" for s in st.seeds]
+    # 1. retention
+    for v in VARIANTS:
+        st.evolve(st.config(v), v, st.seeds, 100, marks=(50,))
+    for s, run in zip(st.seeds, baseline):
+        st.retention("baseline", run, s, 100)
+    for v in VARIANTS:
+        for s in st.seeds:
+            st.retention(v, st.out / v / f"seed{s}", s, 100)
+    # 2., 3. the boundary dimension at depth 3 and depth 4, sixteen goals to 50
+    for s, run in zip(st.seeds, baseline):
+        st.analyse("boundary-dimension", st.kept(run, 50),
+                   st.out / "boundary" / f"depth3-seed{s}", zoom=2 if s == 1 else 0)
+    st.evolve(st.config("sixteen-goals"), "sixteen-goals", st.seeds, 50)
+    for s in st.seeds:
+        run = st.out / "sixteen-goals" / f"seed{s}"
+        st.analyse("boundary-dimension", st.kept(run, 50),
+                   st.out / "boundary" / f"depth4-seed{s}", zoom=2 if s == 1 else 0)
+    # 4. sixteen goals to 200
+    three = st.seeds[:3]
+    st.evolve(st.config("sixteen-goals"), "sixteen-goals", three, 200, marks=(50,))
+    # 5. a third level against two levels of as many neurons
+    for arm in THIRD_LEVEL:
+        st.evolve(st.config(arm), arm, st.seeds, 100, marks=(50,))
+    # 6. the best variant to 200
+    best = st.best_variant()
+    st.say(f"the best retention variant: {best}")
+    st.evolve(st.config(best), best, st.seeds, 200, marks=(50, 100))
+    for s, run in zip(st.seeds, baseline):
+        st.retention("baseline", run, s, 200)
+        st.retention(best, st.out / best / f"seed{s}", s, 200)
+    # 7. the best sixteen-goals seed to 500
+    top = max(three, key=lambda s: (st.post("sixteen-goals", s, 200)["stable_goals"],
+                                    st.post("sixteen-goals", s, 200)["goals_found"], -s))
+    st.evolve(st.config("sixteen-goals"), "sixteen-goals", [top], 500, marks=(50, 200))
+    # 8. sixteen goals with the best variant's changes
+    merged = st.merged("sixteen-goals", best)
+    st.evolve(merged, f"sixteen-goals-{best}", three, 200, marks=(50,))
+    return summarize(st)
+
+
+def _posts(st: Study, folder: str, generations: int) -> dict:
+    """Goals found and stable goals by seed at a mark, for the seeds that reached it."""
+    rows = {}
+    for s in st.seeds:
+        p = _read(st.out / folder / f"seed{s}" / f"post_eval_gen{st.g(generations)}.json")
+        if p is not None:
+            rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
+    return rows
+
+
+def _with_stats(rows: dict) -> dict:
+    out = {"seeds": rows}
+    if rows:
+        keys = next(iter(rows.values())).keys()
+        out.update({k: _stats([r[k] for r in rows.values()]) for k in keys})
+    return out
+
+
+def summarize(st: Study) -> dict:
+    """Every number BEYOND.md reports, from whatever part of the study is done; written to
+    OUT/summary.json."""
+    summary: dict = {"seeds": st.seeds, "study": str(st.study), "shrink": st.shrink}
+    retention = {}
+    for name in ("baseline",) + VARIANTS:
+        for g in (100, 200):
+            rows = {}
+            for s in st.seeds:
+                r = _read(st.out / "retention" / f"{name}-seed{s}-gen{g}.json")
+                if r is None:
+                    continue
+                if "error" in r:
+                    rows[s] = {"stable_goals": 0, **{f"kept_x{f}": 0.0 for f in ("1.5", "2", "3")}}
+                else:
+                    rows[s] = {"stable_goals": r["stable_goals_original"],
+                               **{f"kept_x{f}": v["fraction"] for f, v in r["scales"].items()}}
+            if rows:
+                retention.setdefault(name, {})[str(g)] = _with_stats(rows)
+    if retention:
+        summary["retention"] = retention
+    dims = {}
+    for depth in (3, 4):
+        rows = {}
+        for s in st.seeds:
+            r = _read(st.out / "boundary" / f"depth{depth}-seed{s}.json")
+            if r is not None and "error" not in r:
+                d = r["dimension"]
+                rows[s] = {"dimension": d["dimension"], "ci95": d["ci95"],
+                           "across_grids": r["dimension_grids"]["dimension"],
+                           "smooth": r["baselines"]["smooth"]["dimension"]["dimension"],
+                           "shuffled": r["baselines"]["shuffled"]["dimension"]["dimension"]}
+        if rows:
+            dims[f"depth{depth}"] = {"seeds": rows, **{
+                k: _stats([r[k] for r in rows.values()])
+                for k in ("dimension", "across_grids", "smooth", "shuffled")}}
+    if dims:
+        summary["boundary_dimension"] = dims
+    for folder in ("sixteen-goals", *(f"sixteen-goals-{v}" for v in VARIANTS), *THIRD_LEVEL,
+                   *VARIANTS):
+        marks = {str(g): _with_stats(rows) for g in (50, 100, 200, 500)
+                 if (rows := _posts(st, folder, g))}
+        if marks:
+            summary.setdefault("goals", {})[folder] = marks
+    atomic_write_text(st.out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    lines = []
+    for name, by_g in summary.get("retention", {}).items():
+        for g, r in by_g.items():
+            lines.append(f"retention, {name}, generation {g}: stable goals "
+                         f"{_range(r['stable_goals'])}; kept at scale 1.5 "
+                         f"{_range(r['kept_x1.5'])}, 2 {_range(r['kept_x2'])}, 3 "
+                         f"{_range(r['kept_x3'])} ({len(r['seeds'])} seeds)")
+    for depth, r in summary.get("boundary_dimension", {}).items():
+        lines.append(f"boundary dimension, {depth}: {_range(r['dimension'])} (smooth "
+                     f"{_range(r['smooth'])}, shuffled {_range(r['shuffled'])}; "
+                     f"{len(r['seeds'])} seeds)")
+    for folder, by_g in summary.get("goals", {}).items():
+        for g, r in by_g.items():
+            lines.append(f"{folder}, generation {g}: found {_range(r['goals_found'])}, stable "
+                         f"{_range(r['stable_goals'])} ({len(r['seeds'])} seeds)")
+    return "\n".join(lines) or "nothing of the study is done yet"

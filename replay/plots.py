@@ -250,8 +250,9 @@ def _draw_neurons(ax, ep: dict, legend: bool = True) -> None:
     end = t[-1] if len(t) > 1 else t[0] + ep["dt"]
     ax.set_xlim(t[0], end + 0.015 * (end - t[0]))  # a goal at the last step stays visible
     ax.set_ylabel("activity (0-1)")
-    ax.set_title(("control and task neurons" if ep["task"] is not None else "control neurons")
-                 + " (Fig. 4 top)", fontsize=10, pad=22)
+    # the paper's Fig. 4 is an eight-goal trial; a T-maze trial has no figure of its own there
+    ax.set_title("control and task neurons (Fig. 4 top)" if ep["task"] is not None
+                 else "control neurons", fontsize=10, pad=22)
     if legend:
         handles = ax.get_legend_handles_labels()[0] + _event_handles(ep)
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
@@ -267,7 +268,8 @@ def _draw_motors(ax, ep: dict, legend: bool = True) -> None:
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("activity (0-1)")
     ax.set_xlabel(f"time (s); one control step = {ep['dt'] * 1000:.0f} ms")
-    ax.set_title("motor output neurons (Fig. 4 bottom)", fontsize=10)
+    ax.set_title("motor output neurons" + (" (Fig. 4 bottom)" if ep["task"] is not None
+                                           else ""), fontsize=10)
     if legend:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
 

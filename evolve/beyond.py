@@ -188,13 +188,35 @@ def beyond(out: Path, study: Path, **options) -> dict:
     return summarize(st)
 
 
+def top_level_split(post: dict, task_sets: int, turns: int = 2) -> float | None:
+    """The third level's division of work: of the top sets with at least two stable
+    combinations, the fraction whose stable combinations all share their first ``turns``
+    turns (the top level choosing them); None when no top set has two."""
+    by_top: dict[int, set] = {}
+    count: dict[int, int] = {}
+    for row in post["sets"]:
+        if row["stable"] and row["most_frequent"]:
+            top = row["set"] // task_sets
+            by_top.setdefault(top, set()).add(row["most_frequent"][:turns])
+            count[top] = count.get(top, 0) + 1
+    tops = [t for t in by_top if count[t] >= 2]
+    return sum(len(by_top[t]) == 1 for t in tops) / len(tops) if tops else None
+
+
 def _posts(st: Study, folder: str, generations: int) -> dict:
-    """Goals found and stable goals by seed at a mark, for the seeds that reached it."""
+    """Goals found and stable goals by seed at a mark, for the seeds that reached it (and, for
+    a run with a top level, :func:`top_level_split`)."""
     rows = {}
     for s in st.seeds:
-        p = _read(st.out / folder / f"seed{s}" / f"post_eval_gen{st.g(generations)}.json")
-        if p is not None:
-            rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
+        run = st.out / folder / f"seed{s}"
+        p = _read(run / f"post_eval_gen{st.g(generations)}.json")
+        if p is None:
+            continue
+        rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
+        fitness = tomllib.loads((run / "config.toml").read_text()).get("fitness", {})
+        if fitness.get("top_sets"):
+            split = top_level_split(p, fitness["task_sets"])
+            rows[s]["top_level_split"] = split if split is not None else 0.0
     return rows
 
 
@@ -268,6 +290,8 @@ def format_summary(summary: dict) -> str:
                      f"{len(r['seeds'])} seeds)")
     for folder, by_g in summary.get("goals", {}).items():
         for g, r in by_g.items():
+            split = (f", top level choosing the first two turns {_range(r['top_level_split'])}"
+                     if "top_level_split" in r else "")
             lines.append(f"{folder}, generation {g}: found {_range(r['goals_found'])}, stable "
-                         f"{_range(r['stable_goals'])} ({len(r['seeds'])} seeds)")
+                         f"{_range(r['stable_goals'])}{split} ({len(r['seeds'])} seeds)")
     return "\n".join(lines) or "nothing of the study is done yet"

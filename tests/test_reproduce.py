@@ -78,6 +78,8 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                                          "multiscale"}
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
+    assert "top_level_split" in summary["goals"]["third-level"]["50"]
+    assert "top_level_split" not in summary["goals"]["two-level-same-neurons"]["50"]
     assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
     assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]
@@ -91,6 +93,19 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
                 "--shrink", "100")
     assert r.stdout.startswith("retention, baseline, generation 100: stable goals")
+
+
+def test_the_third_level_split_by_hand():
+    from evolve.beyond import top_level_split
+
+    def post(labels):  # 2 top sets x 3 task sets; None: not stable
+        return {"sets": [{"set": i, "most_frequent": lab or "LLLL", "stable": lab is not None}
+                         for i, lab in enumerate(labels)]}
+    # top set 0 keeps LR for its stable sets, top set 1 mixes RL and RR
+    assert top_level_split(post(["LRLL", "LRRR", None, "RLLL", "RRLL", "RLRR"]), 3) == 0.5
+    # a top set with one stable combination tells nothing
+    assert top_level_split(post(["LRLL", None, None, "RLLL", "RLRL", None]), 3) == 1.0
+    assert top_level_split(post([None] * 6), 3) is None
 
 
 def test_beyond_without_its_study_says_what_to_run(tmp_path):

@@ -36,7 +36,7 @@ from khepera_mj.files import atomic_write_text
 from evolve import analysis, boundary
 from evolve.config import dumps_config, load_config
 from evolve.pool import make_pool
-from evolve.reproduce import _evolve, _range, _read, _stats
+from evolve.reproduce import evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError
 
 VARIANTS = ("bottom-up-lower", "bottom-up-ir", "multiscale")
@@ -81,7 +81,7 @@ class Study:
         marks = sorted({self.g(m) for m in (*marks, generations)})
         for m in marks:
             for s in seeds:
-                _evolve(experiment, self.out / folder / f"seed{s}", m, s, self.workers,
+                evolve_marks(experiment, self.out / folder / f"seed{s}", m, s, self.workers,
                         self.quiet, self.lower, tuple(marks), self.population,
                         self.trial_steps, tag="beyond")
 
@@ -209,7 +209,7 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
     rows = {}
     for s in st.seeds:
         run = st.out / folder / f"seed{s}"
-        p = _read(run / f"post_eval_gen{st.g(generations)}.json")
+        p = read_json(run / f"post_eval_gen{st.g(generations)}.json")
         if p is None:
             continue
         rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
@@ -224,7 +224,7 @@ def _with_stats(rows: dict) -> dict:
     out = {"seeds": rows}
     if rows:
         keys = next(iter(rows.values())).keys()
-        out.update({k: _stats([r[k] for r in rows.values()]) for k in keys})
+        out.update({k: stats([r[k] for r in rows.values()]) for k in keys})
     return out
 
 
@@ -237,7 +237,7 @@ def summarize(st: Study) -> dict:
         for g in (100, 200):
             rows = {}
             for s in st.seeds:
-                r = _read(st.out / "retention" / f"{name}-seed{s}-gen{g}.json")
+                r = read_json(st.out / "retention" / f"{name}-seed{s}-gen{g}.json")
                 if r is None:
                     continue
                 if "error" in r:
@@ -253,7 +253,7 @@ def summarize(st: Study) -> dict:
     for depth in (3, 4):
         rows = {}
         for s in st.seeds:
-            r = _read(st.out / "boundary" / f"depth{depth}-seed{s}.json")
+            r = read_json(st.out / "boundary" / f"depth{depth}-seed{s}.json")
             if r is not None and "error" not in r:
                 d = r["dimension"]
                 rows[s] = {"dimension": d["dimension"], "ci95": d["ci95"],
@@ -262,7 +262,7 @@ def summarize(st: Study) -> dict:
                            "shuffled": r["baselines"]["shuffled"]["dimension"]["dimension"]}
         if rows:
             dims[f"depth{depth}"] = {"seeds": rows, **{
-                k: _stats([r[k] for r in rows.values()])
+                k: stats([r[k] for r in rows.values()])
                 for k in ("dimension", "across_grids", "smooth", "shuffled")}}
     if dims:
         summary["boundary_dimension"] = dims
@@ -281,17 +281,17 @@ def format_summary(summary: dict) -> str:
     for name, by_g in summary.get("retention", {}).items():
         for g, r in by_g.items():
             lines.append(f"retention, {name}, generation {g}: stable goals "
-                         f"{_range(r['stable_goals'])}; kept at scale 1.5 "
-                         f"{_range(r['kept_x1.5'])}, 2 {_range(r['kept_x2'])}, 3 "
-                         f"{_range(r['kept_x3'])} ({len(r['seeds'])} seeds)")
+                         f"{fmt_range(r['stable_goals'])}; kept at scale 1.5 "
+                         f"{fmt_range(r['kept_x1.5'])}, 2 {fmt_range(r['kept_x2'])}, 3 "
+                         f"{fmt_range(r['kept_x3'])} ({len(r['seeds'])} seeds)")
     for depth, r in summary.get("boundary_dimension", {}).items():
-        lines.append(f"boundary dimension, {depth}: {_range(r['dimension'])} (smooth "
-                     f"{_range(r['smooth'])}, shuffled {_range(r['shuffled'])}; "
+        lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'])} (smooth "
+                     f"{fmt_range(r['smooth'])}, shuffled {fmt_range(r['shuffled'])}; "
                      f"{len(r['seeds'])} seeds)")
     for folder, by_g in summary.get("goals", {}).items():
         for g, r in by_g.items():
-            split = (f", top level choosing the first two turns {_range(r['top_level_split'])}"
+            split = (f", top level choosing the first two turns {fmt_range(r['top_level_split'])}"
                      if "top_level_split" in r else "")
-            lines.append(f"{folder}, generation {g}: found {_range(r['goals_found'])}, stable "
-                         f"{_range(r['stable_goals'])}{split} ({len(r['seeds'])} seeds)")
+            lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
+                         f"{fmt_range(r['stable_goals'])}{split} ({len(r['seeds'])} seeds)")
     return "\n".join(lines) or "nothing of the study is done yet"

@@ -36,7 +36,7 @@ from evolve.run import Run, resolve_lower
 from replay.plots import plot_compare_flat
 
 
-def _evolve(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
+def evolve_marks(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
             lower: Path | None = None, checkpoints: tuple[int, ...] = (),
             population: int | None = None, steps: int | None = None,
             tag: str = "reproduce") -> None:
@@ -86,7 +86,7 @@ def _first_generation_turning(run: Path) -> int | None:
     return None
 
 
-def _stats(values):
+def stats(values):
     vals = [v for v in values if v is not None]
     if not vals:
         return {"median": None, "min": None, "max": None, "n": 0, "of": len(values)}
@@ -105,7 +105,7 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     seed_list = list(range(1, seeds + 1))
     exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
     for s, run in zip(seed_list, exp1):
-        _evolve("tmaze", run, exp1_generations, s, workers, quiet, population=population,
+        evolve_marks("tmaze", run, exp1_generations, s, workers, quiet, population=population,
                 steps=trial_steps)
     lower = _choose_lower(exp1)
     marks = (24, 50)
@@ -122,7 +122,7 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
 
     def to(g, experiment, runs):
         for s, run in zip(seed_list, runs):
-            _evolve(experiment, run, g, s, workers, quiet, lower, all_marks, population,
+            evolve_marks(experiment, run, g, s, workers, quiet, lower, all_marks, population,
                     trial_steps)
 
     for g in marks:
@@ -143,7 +143,7 @@ def _history(run: Path) -> list[dict]:
     return list(csv.DictReader(open(path))) if path.exists() else []
 
 
-def _read(path: Path):
+def read_json(path: Path):
     return json.loads(path.read_text()) if path.exists() else None
 
 
@@ -157,7 +157,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     exp1 = {}
     for s in seed_list:
         run = out / "exp1" / f"seed{s}"
-        hist, post = _history(run), _read(run / "post_eval.json")
+        hist, post = _history(run), read_json(run / "post_eval.json")
         if not hist:
             continue
         exp1[s] = {"generations": len(hist), "first_generation_turning":
@@ -169,13 +169,13 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                                         "collisions": post[e]["collisions"]}
                                     for e in ("left", "right")}
     if exp1:
-        summary["exp1"] = {"seeds": exp1, "first_generation_turning": _stats(
+        summary["exp1"] = {"seeds": exp1, "first_generation_turning": stats(
             [r["first_generation_turning"] for r in exp1.values()])}
         for g in (1, 10, 30, 100):
             vals = [r["best_fitness"].get(g) for r in exp1.values()]
             if None not in vals:
-                summary["exp1"][f"best_fitness_gen{g}"] = _stats(vals)
-    lower = _read(out / "exp2" / "seed1" / "lower.json")
+                summary["exp1"][f"best_fitness_gen{g}"] = stats(vals)
+    lower = read_json(out / "exp2" / "seed1" / "lower.json")
     if lower is not None:
         summary["lower"] = lower.get("provenance", {})
     for name, stage in (("no_motor_noise", "exp2"), ("motor_noise", "exp2-noise")):
@@ -186,7 +186,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             per_seed = {}
             for s in seed_list:
                 run = out / stage / f"seed{s}"
-                post, hist = _read(run / f"post_eval_gen{g}.json"), _history(run)
+                post, hist = read_json(run / f"post_eval_gen{g}.json"), _history(run)
                 if post is None or len(hist) < g:
                     continue
                 h = hist[g - 1]
@@ -199,17 +199,17 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                     r["stable_goals"] >= 6 for r in per_seed.values())}
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
-                    rows[str(g)][k] = _stats([r[k] for r in per_seed.values()])
+                    rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
         if rows:
             summary.setdefault("exp2", {})[name] = rows
     for key, fname in (("control_phase", "control_phase.json"), ("task_phase", "task_phase.json"),
                        ("compare_flat", "compare_flat.json")):
-        data = _read(out / fname)
+        data = read_json(out / fname)
         if data is not None:
             summary[key] = data
     exp3 = {}
     for s in seed_list:
-        r = _read(out / "exp3" / f"seed{s}.json")
+        r = read_json(out / "exp3" / f"seed{s}.json")
         if r is not None:
             exp3[s] = r if "error" in r else {
                 "stable_goals_original": r["stable_goals_original"],
@@ -222,7 +222,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     return summary
 
 
-def _range(st: dict) -> str:
+def fmt_range(st: dict) -> str:
     if st["median"] is None:
         return "none"
     return f"{st['median']:g} ({st['min']:g}-{st['max']:g})"
@@ -235,11 +235,12 @@ def format_summary(summary: dict) -> str:
     if e1:
         st = e1["first_generation_turning"]
         lines.append(f"experiment 1: {len(e1['seeds'])} seeds; turning both ways at generation "
-                     f"{_range(st)} in {st['n']} of {st['of']}")
+                     f"{fmt_range(st)} in {st['n']} of {st['of']}")
     for name, rows in summary.get("exp2", {}).items():
         for g, r in rows.items():
             lines.append(f"experiment 2, {name.replace('_', ' ')}, generation {g}: found "
-                         f"{_range(r['goals_found'])}, stable {_range(r['stable_goals'])}; "
+                         f"{fmt_range(r['goals_found'])}, stable "
+                         f"{fmt_range(r['stable_goals'])}; "
                          f"{r['seeds_with_6_stable']} of {len(r['seeds'])} seeds with >= 6 stable")
     for s, r in summary.get("exp3", {}).items():
         lines.append(f"experiment 3, seed {s}: " + (r["error"] if "error" in r else
@@ -255,8 +256,8 @@ def format_summary(summary: dict) -> str:
 def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, grid: int,
               mark: int) -> dict:
     """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
-    goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in ``exp3/seedS``, with the
-    figure of the best one copied to ``fig6.png``."""
+    goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in
+    ``exp3/seedS``, with the figure of the best one copied to ``fig6.png``."""
     best = max(exp2, key=lambda r: (json.loads((r / f"post_eval_gen{mark}.json").read_text())
                                     ["stable_goals"], str(r)))
     jobs = [("control-phase", lower, out / "fig3.png", out / "control_phase.json"),

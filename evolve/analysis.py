@@ -330,23 +330,35 @@ def _fmt(t: dict) -> str:
 
 
 def _figure6(cfg: Config, controller: Controller, result: dict, base: Path, figure: Path,
-             seed: int, log_paths: list[Path] | None = None) -> dict:
-    """Figure 6: one set whose sequence changed (else the first) logged with the same seed in
-    the run's maze and in the enlarged one, drawn side by side."""
+             seed: int, log_paths: list[Path] | None = None, tries: int = 10) -> dict:
+    """Figure 6: one set whose sequence changed (else the first), one trial of it logged in
+    the run's maze and, with the same seed, in the enlarged one, drawn side by side. The trial
+    is the first of seeds ``seed``, ``seed + 1``, ... (``tries`` of them) whose sequence in the
+    run's maze is the set's most frequent one there, so that the figure shows what the set
+    does, not one of its rarer trials (else the first seed)."""
     changed = [r for r in result["sets"] if not r["retained"]] or result["sets"]
     row = changed[0]
     task = Evaluator(cfg).task
     own = cfg.maze.params()
     out = {"set": row["set"], "original": row["original"]}
-    logs = {}
-    for key, maze, steps in (("original", own, cfg.fitness.steps),
-                             ("enlarged", enlarged(own), 2000)):
+    logs = {"original": log_paths[0] if log_paths else base / "fig6_original.mcap",
+            "enlarged": log_paths[1] if log_paths else base / "fig6_enlarged.mcap"}
+    for k in range(tries):
+        spec = trial_spec(cfg, controller, task, epoch=row["set"],
+                          seed=default_seed(seed + k), steps=cfg.fitness.steps, maze=own)
+        rec, _ = write_episode(logs["original"], cfg, controller, spec)
+        if rec.result["turns"] == row["original"]:
+            break
+    else:
+        k = 0
         spec = trial_spec(cfg, controller, task, epoch=row["set"], seed=default_seed(seed),
-                          steps=steps, maze=maze)
-        logs[key] = log_paths[len(logs)] if log_paths else base / f"fig6_{key}.mcap"
-        rec, _ = write_episode(logs[key], cfg, controller, spec)
-        out[f"{key}_trial"] = rec.result["turns"]
-    out["enlarged"] = out["enlarged_trial"]
+                          steps=cfg.fitness.steps, maze=own)
+        rec, _ = write_episode(logs["original"], cfg, controller, spec)
+    out["original_trial"], out["trial_seed"] = rec.result["turns"], seed + k
+    spec = trial_spec(cfg, controller, task, epoch=row["set"], seed=default_seed(seed + k),
+                      steps=2 * cfg.fitness.steps, maze=enlarged(own))
+    rec, _ = write_episode(logs["enlarged"], cfg, controller, spec)
+    out["enlarged_trial"] = out["enlarged"] = rec.result["turns"]
     plots.plot_figure6(read_log(logs["original"]), read_log(logs["enlarged"]), figure,
                        task_set=row["set"])
     out.update({"log": str(logs["enlarged"]), "logs": {k: str(v) for k, v in logs.items()}})

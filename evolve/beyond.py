@@ -82,8 +82,8 @@ class Study:
         for m in marks:
             for s in seeds:
                 evolve_marks(experiment, self.out / folder / f"seed{s}", m, s, self.workers,
-                        self.quiet, self.lower, tuple(marks), self.population,
-                        self.trial_steps, tag="beyond")
+                             self.quiet, self.lower, tuple(marks), self.population,
+                             self.trial_steps, tag="beyond")
 
     def analyse(self, kind: str, controller: Path | None, stem: Path, **options) -> dict | None:
         """An analysis of one kept controller, written to STEM.json and STEM.png once; None

@@ -105,8 +105,8 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     seed_list = list(range(1, seeds + 1))
     exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
     for s, run in zip(seed_list, exp1):
-        evolve_marks("tmaze", run, exp1_generations, s, workers, quiet, population=population,
-                steps=trial_steps)
+        evolve_marks("tmaze", run, exp1_generations, s, workers, quiet,
+                     population=population, steps=trial_steps)
     lower = _choose_lower(exp1)
     marks = (24, 50)
     if exp2_generations is not None:  # a shorter study, e.g. to try the pipeline: its half
@@ -123,14 +123,14 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     def to(g, experiment, runs):
         for s, run in zip(seed_list, runs):
             evolve_marks(experiment, run, g, s, workers, quiet, lower, all_marks, population,
-                    trial_steps)
+                         trial_steps)
 
     for g in marks:
         to(g, "eight-goal", exp2)
-    analyses = _analyses(out, lower, exp2, workers, quiet, grid, max(marks))
+    _analyses(out, lower, exp2, workers, quiet, grid, max(marks))  # Figures 3, 5, 6 at 50
     for g in marks:
         to(g, noise_cfg, noisy)
-    analyses["compare_flat"] = _compare_flat(out, exp2, workers, quiet)  # the three arms at 50
+    _compare_flat(out, exp2, workers, quiet)  # the three arms at 50
     for g in long_marks:
         to(g, "eight-goal", exp2)
         to(g, noise_cfg, noisy)
@@ -254,7 +254,7 @@ def format_summary(summary: dict) -> str:
 
 
 def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, grid: int,
-              mark: int) -> dict:
+              mark: int) -> None:
     """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
     goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in
     ``exp3/seedS``, with the figure of the best one copied to ``fig6.png``."""
@@ -264,7 +264,6 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
             ("task-phase", best, out / "fig5.png", out / "task_phase.json")]
     jobs += [("retention", run, out / "exp3" / f"{run.name}.png",
               out / "exp3" / f"{run.name}.json") for run in exp2]
-    result = {"exp2_analysed": str(best)}
     for name, run, fig, js in jobs:
         if not js.exists():
             if not quiet:
@@ -276,18 +275,12 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
                                      force=True)  # a rerun redoes it
             except ValueError as e:  # e.g. no stable set to test for retention
                 atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
-        data = json.loads(js.read_text())
-        if name == "retention":
-            result.setdefault("retention", {})[run.name] = data
-        else:
-            result[name] = data
     fig6 = out / "exp3" / f"{best.name}.png"
     if fig6.exists():
         atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
-    return result
 
 
-def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> dict:
+def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> None:
     """The hierarchical network against the two flat arms, each evolved beside its run."""
     js = out / "compare_flat.json"
     if not js.exists():
@@ -295,4 +288,3 @@ def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> dict:
                                            progress=not quiet)
         plot_compare_flat(summary, out / "compare_flat.png")
         atomic_write_text(js, json.dumps(summary, indent=1) + "\n")
-    return json.loads(js.read_text())

@@ -33,10 +33,9 @@ import tomllib
 from pathlib import Path
 
 from khepera_mj.files import atomic_write_text
-from evolve import analysis, boundary
+from evolve import boundary
 from evolve.config import dumps_config, load_config
-from evolve.pool import make_pool
-from evolve.reproduce import evolve_marks, fmt_range, read_json, stats
+from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError
 
 VARIANTS = ("bottom-up-lower", "bottom-up-ir", "multiscale")
@@ -88,23 +87,13 @@ class Study:
     def analyse(self, kind: str, controller: Path | None, stem: Path, **options) -> dict | None:
         """An analysis of one kept controller, written to STEM.json and STEM.png once; None
         for a controller not there yet."""
-        js, fig = stem.with_suffix(".json"), stem.with_suffix(".png")
         if controller is None:
             return None
-        if not js.exists():
-            self.say(f"{kind} of {controller}")
-            js.parent.mkdir(parents=True, exist_ok=True)
-            try:
-                with make_pool(self.workers, None) as pool:
-                    if kind == "boundary-dimension":
-                        boundary.analyze(controller, pool, grids=self.grids, out=fig,
-                                         json_path=js, force=True, **options)
-                    else:
-                        analysis.analyze(kind, controller, pool, out=fig, json_path=js,
-                                         force=True, **options)
-            except ValueError as e:  # e.g. no stable set to test for retention
-                atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
-        return json.loads(js.read_text())
+        if kind == "boundary-dimension":
+            options["grids"] = self.grids
+        return analyse_once(kind, controller, stem.with_suffix(".png"),
+                            stem.with_suffix(".json"), self.workers, self.quiet, "beyond",
+                            **options)
 
     def kept(self, run: Path, generations: int) -> Path | None:
         """A run's controller kept at a mark; None (said) where the run has not reached it:
@@ -179,8 +168,8 @@ def beyond(out: Path, study: Path, **options) -> dict:
         st.retention("baseline", run, s, 200)
         st.retention(best, st.out / best / f"seed{s}", s, 200)
     # 7. the best sixteen-goals seed to 500
-    top = max(three, key=lambda s: (st.post("sixteen-goals", s, 200)["stable_goals"],
-                                    st.post("sixteen-goals", s, 200)["goals_found"], -s))
+    at200 = {s: st.post("sixteen-goals", s, 200) for s in three}
+    top = max(three, key=lambda s: (at200[s]["stable_goals"], at200[s]["goals_found"], -s))
     st.evolve(st.config("sixteen-goals"), "sixteen-goals", [top], 500, marks=(50, 200))
     # 8. sixteen goals with the best variant's changes
     merged = st.merged("sixteen-goals", best)

@@ -23,13 +23,14 @@ lower level for all of experiment 2.
 """
 from __future__ import annotations
 
+import csv
 import json
 import statistics
 import sys
 from pathlib import Path
 
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
-from evolve import analysis
+from evolve import analysis, boundary
 from evolve.config import load_config
 from evolve.pool import make_pool
 from evolve.run import Run, resolve_lower
@@ -138,9 +139,8 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
 
 
 def _history(run: Path) -> list[dict]:
-    import csv
     path = run / "history.csv"
-    return list(csv.DictReader(open(path))) if path.exists() else []
+    return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
 
 
 def read_json(path: Path):
@@ -265,19 +265,31 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
     jobs += [("retention", run, out / "exp3" / f"{run.name}.png",
               out / "exp3" / f"{run.name}.json") for run in exp2]
     for name, run, fig, js in jobs:
-        if not js.exists():
-            if not quiet:
-                print(f"[reproduce] {name} on {run}", file=sys.stderr, flush=True)
-            fig.parent.mkdir(parents=True, exist_ok=True)
-            try:
-                with make_pool(workers, None) as pool:
-                    analysis.analyze(name, run, pool, grid=grid, out=fig, json_path=js,
-                                     force=True)  # a rerun redoes it
-            except ValueError as e:  # e.g. no stable set to test for retention
-                atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
+        analyse_once(name, run, fig, js, workers, quiet, grid=grid)
     fig6 = out / "exp3" / f"{best.name}.png"
     if fig6.exists():
         atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
+
+
+def analyse_once(kind: str, source: Path, fig: Path, js: Path, workers, quiet: bool,
+                 tag: str = "reproduce", **options) -> dict:
+    """One analysis (``analysis.analyze``'s, or ``boundary-dimension``) of a run or kept
+    controller, written to ``fig`` and ``js`` unless ``js`` exists; an analysis that cannot be
+    made (e.g. no stable set to test for retention) writes its reason instead."""
+    if not js.exists():
+        if not quiet:
+            print(f"[{tag}] {kind} on {source}", file=sys.stderr, flush=True)
+        fig.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            with make_pool(workers, None) as pool:
+                if kind == "boundary-dimension":
+                    boundary.analyze(source, pool, out=fig, json_path=js, force=True, **options)
+                else:
+                    analysis.analyze(kind, source, pool, out=fig, json_path=js, force=True,
+                                     **options)
+        except ValueError as e:
+            atomic_write_text(js, json.dumps({"error": str(e)}) + "\n")
+    return json.loads(js.read_text())
 
 
 def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> None:

@@ -16,9 +16,10 @@ JSON keys hold the medians, ``spread`` the three):
              bookkeeping), one worker and all cores, physics and robot control steps/s
   naive      one robot at a time, a Python loop per control step reading ``sensordata``, a
              numpy CTRNN, writing ``ctrl``, one core
-  ratios     pipeline/limit (one core, the median of the repetitions' ratios, each taken
-             with the limit measured right after the pipeline), pipeline(all cores)/
-             pipeline(one core), pipeline/naive
+  ratios     pipeline/limit (one core) and pipeline(all cores)/pipeline(one core): the
+             medians of the repetitions' ratios, each repetition timing the pipeline on one
+             worker, then the limit on the same commands, then the pipeline on every core, so
+             that a machine whose speed drifts slows all three alike; pipeline/naive
   generation experiment 1 (80 x 2 x 3 trials x 500 steps) and experiment 2 (80 x 12 x 2 x 1000
              steps) on all cores, with and without early stopping, and experiment 2's own
              physics (the limit replaying 120 of its trials) on all cores with perfect
@@ -130,11 +131,15 @@ class _Controls:
         self.steps.append(sim.applied.copy())
 
 
-def pipeline_and_limit(drive: str, robots: int, steps: int, reps: int) -> dict:
+def pipeline_and_limit(drive: str, robots: int, steps: int, reps: int,
+                       all_cores=None) -> dict:
     """One worker evaluating a batch of ``robots`` (physics steps/s), each repetition followed
-    by the limit replaying the same commands; lists of ``reps`` figures under "pipeline",
-    "limit", "no_sensors", "all_sensors" and the repetitions' ratios under "ratio",
-    "ratio_no_sensors", "ratio_all_sensors"."""
+    by the limit replaying the same commands and, with ``all_cores`` (a callable giving the
+    pipeline's physics steps/s on every core, ``pipeline_all``), by the pipeline on every core;
+    lists of ``reps`` figures under "pipeline", "limit", "no_sensors", "all_sensors",
+    "all_cores" and the repetitions' ratios under "ratio", "ratio_no_sensors",
+    "ratio_all_sensors", "scaling". Taking every figure of a ratio in the same repetition keeps
+    a machine whose speed drifts from distorting it."""
     ev = Evaluator(_bench_config(drive, steps))
     bits = _genomes(ev, robots)
     trials = trial_table(0, 0, 0, robots, 1, 1)
@@ -145,7 +150,8 @@ def pipeline_and_limit(drive: str, robots: int, steps: int, reps: int) -> dict:
     limit = Limit(drive, np.stack(recorder.steps, axis=1), recorder.qpos0)
     limit.once()  # warm-up
     out: dict = {k: [] for k in ("pipeline", "limit", "no_sensors", "all_sensors", "ratio",
-                                 "ratio_no_sensors", "ratio_all_sensors")}
+                                 "ratio_no_sensors", "ratio_all_sensors", "all_cores",
+                                 "scaling")}
     for _ in range(reps):
         t = time.perf_counter()
         ev.run_genomes(bits, trials)
@@ -157,6 +163,10 @@ def pipeline_and_limit(drive: str, robots: int, steps: int, reps: int) -> dict:
         out["ratio"].append(p / lim["limit"])
         out["ratio_no_sensors"].append(p / lim["no_sensors"])
         out["ratio_all_sensors"].append(p / lim["all_sensors"])
+        if all_cores is not None:
+            a = all_cores()
+            out["all_cores"].append(a)
+            out["scaling"].append(a / p)
     return out
 
 
@@ -165,32 +175,28 @@ def _chunk_job(context, genomes, trials):
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # MB
 
 
-def pipeline_all(drive: str, robots: int, steps: int, reps: int, pool) -> tuple[list, float]:
-    """Physics steps/s of all workers (``reps`` figures), each evaluating batches of
-    ``robots``; peak worker MB."""
+def pipeline_all(drive: str, robots: int, steps: int, pool) -> tuple:
+    """A callable giving the physics steps/s of all workers, each evaluating batches of
+    ``robots`` (2 a worker; warmed up once), and the list its calls append the workers' peak MB
+    to."""
     cfg = _bench_config(drive, steps)
     ev = Evaluator(cfg)
     context = make_context(cfg)
     workers = getattr(pool, "workers", 1)
     n = robots * workers * 2
-    bits = _genomes(ev, n)
-    trials = trial_table(0, 0, 0, n, 1, 1)
     nsub = substeps(ev.scene.model, CONTROL_DT)
-    calls = []
-    for k in range(workers * 2):
-        part = trials.take(slice(k * robots, (k + 1) * robots))
-        rows = part.individual.copy()
-        part.individual = np.arange(robots)
-        calls.append((context, bits[rows], part))
-    peak = []
+    # every call evaluates the very batch that pipeline_and_limit times on one worker (random
+    # robots collide, and contacts make their physics dearer: other genomes, other work)
+    calls = [(context, _genomes(ev, robots), trial_table(0, 0, 0, robots, 1, 1))] * (2 * workers)
+    peak: list[float] = []
 
-    def once():
+    def once() -> float:
         t = time.perf_counter()
         peak.extend(pool.map(_chunk_job, calls))
-        return n * steps * nsub, time.perf_counter() - t
+        return n * steps * nsub / (time.perf_counter() - t)
 
     once()
-    return _rates(once, reps), max(peak)
+    return once, peak
 
 
 def naive(drive: str, steps: int, robots: int, reps: int) -> float:
@@ -318,8 +324,9 @@ def run_bench(quick: bool = False, workers: int | None = None, progress=print) -
             progress(f"{drive}: pipeline and limit (1 core), pipeline ({workers} cores), "
                      f"naive ...")
             batch = load_config("tmaze").eval.batch_size  # as the evaluation runs
-            one = pipeline_and_limit(drive, batch, steps, reps)
-            allc, peak = pipeline_all(drive, batch, steps, reps, pool)
+            all_once, peaks = pipeline_all(drive, batch, steps, pool)
+            one = pipeline_and_limit(drive, batch, steps, reps, all_once)
+            allc, peak = one["all_cores"], max(peaks)
             nai = naive(drive, steps, 1 if quick else 4, reps)
             nsub = substeps(make_scene("eight-goal", drive).model, CONTROL_DT)
             med = {k: statistics.median(v) for k, v in one.items()}
@@ -332,6 +339,7 @@ def run_bench(quick: bool = False, workers: int | None = None, progress=print) -
                   "ratio_to_limit_no_sensors": spread(one["ratio_no_sensors"]),
                   "ratio_to_limit_all_sensors": spread(one["ratio_all_sensors"]),
                   "pipeline_all_cores_steps_per_s": spread(allc),
+                  "scaling_all_cores": spread(one["scaling"]),
                   "naive_steps_per_s": spread(nai)}
             out["drives"][drive] = {
                 "physics_steps_per_control_step": nsub, "robots_per_batch": batch,
@@ -346,7 +354,7 @@ def run_bench(quick: bool = False, workers: int | None = None, progress=print) -
                 "pipeline_all_cores_steps_per_s": allm,
                 "pipeline_all_cores_robot_steps_per_s": allm / nsub,
                 "naive_steps_per_s": naim,
-                "scaling_all_cores": allm / med["pipeline"],
+                "scaling_all_cores": med["scaling"],
                 "ratio_to_naive": med["pipeline"] / naim,
                 "worker_peak_rss_mb": peak, "spread": sp}
         frac = 0.1 if quick else 1.0
@@ -414,7 +422,7 @@ def format_report(r: dict) -> str:
                   f"  pipeline/limit {_mmm(sp['ratio_to_limit'], '.2f')}   physics alone "
                   f"{d['ratio_to_limit_no_sensors']:.2f}   all sensors "
                   f"{d['ratio_to_limit_all_sensors']:.2f}",
-                  f"  all cores/1 core {d['scaling_all_cores']:.2f}   pipeline/naive "
+                  f"  all cores/1 core {_mmm(sp['scaling_all_cores'], '.2f')}   pipeline/naive "
                   f"{d['ratio_to_naive']:.2f}   worker peak memory "
                   f"{d['worker_peak_rss_mb']:.0f} MB"]
     g = r["generation"]

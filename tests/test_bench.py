@@ -5,6 +5,7 @@ from mujoco import rollout
 
 from evolve import bench
 from evolve.evaluate import Evaluator, trial_table
+from evolve.pool import SerialPool
 
 
 def test_the_limit_replays_the_pipelines_physics_exactly():
@@ -28,10 +29,14 @@ def test_the_limit_replays_the_pipelines_physics_exactly():
 
 
 def test_pipeline_and_limit_figures():
-    out = bench.pipeline_and_limit("planar", 4, 10, reps=2)
+    all_cores, peaks = bench.pipeline_all("planar", 4, 10, SerialPool())
+    out = bench.pipeline_and_limit("planar", 4, 10, reps=2, all_cores=all_cores)
     assert set(out) == {"pipeline", "limit", "no_sensors", "all_sensors", "ratio",
-                        "ratio_no_sensors", "ratio_all_sensors"}
+                        "ratio_no_sensors", "ratio_all_sensors", "all_cores", "scaling"}
     assert all(len(v) == 2 and min(v) > 0 for v in out.values())
     assert np.allclose(out["ratio"], np.array(out["pipeline"]) / np.array(out["limit"]))
+    # the scaling is taken within each repetition, not from two medians of different moments
+    assert np.allclose(out["scaling"], np.array(out["all_cores"]) / np.array(out["pipeline"]))
+    assert len(peaks) == 3 * 2 and min(peaks) > 0  # warm-up and 2 repetitions, 2 calls each
     assert bench.spread([3, 1, 2]) == [1, 2, 3]
     assert bench.generation_physics_steps("eight-goal") == 80 * 12 * 2 * 1000 * 4

@@ -281,15 +281,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                             f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
                             for k, v in result["order"].items())
     else:
-        post = _own_post_eval(base, controller)
+        post = base / "post_eval.json"
         if generation is not None:  # a past individual: its own post-evaluation
             post_sets = post_evaluate(cfg, controller, lower)["sets"]
-        elif post is None:
-            post = base / "post_eval.json"
-            raise RunError(f"{post}: missing, or of another generation; run khepera evolve "
-                           f"--out {base} --post-eval-only first")
         else:
-            post_sets = json.loads(post.read_text())["sets"]
+            own = _own_post_eval(base, controller)
+            if own is None:
+                raise RunError(f"{post}: missing, or of another generation; run khepera "
+                               f"evolve --out {base} --post-eval-only first")
+            post, post_sets = own
         sets = [s["set"] for s in post_sets if s["stable"]]
         if not sets:
             raise RunError(f"{post if generation is None else run_dir}: the controller has no "
@@ -311,14 +311,16 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     return result, summary, paths
 
 
-def _own_post_eval(base: Path, controller: Controller) -> Path | None:
-    """The post-evaluation of this controller's generation: the run's ``post_eval.json``, or
-    the one ``khepera reproduce`` kept beside a mark's controller (``post_eval_genG.json``
-    beside ``best_genG.json``, generation G - 1 counted from 0)."""
+def _own_post_eval(base: Path, controller: Controller) -> tuple[Path, list] | None:
+    """The post-evaluation of this controller's generation, as (path, its sets): the run's
+    ``post_eval.json``, or the one ``khepera reproduce`` kept beside a mark's controller
+    (``post_eval_genG.json`` beside ``best_genG.json``, generation G - 1 counted from 0)."""
     g = controller.provenance.get("generation")
     for path in (base / "post_eval.json", base / f"post_eval_gen{(g or 0) + 1}.json"):
-        if path.exists() and json.loads(path.read_text()).get("generation") == g:
-            return path
+        if path.exists():
+            post = json.loads(path.read_text())
+            if post.get("generation") == g:
+                return path, post["sets"]
     return None
 
 

@@ -603,6 +603,22 @@ def _post_words(s: dict) -> str:
 
 
 # ---------------------------------------------------------------------- the parser
+def _study_options(p, out: str, steps: str = "") -> None:
+    """The options ``khepera reproduce`` and ``khepera beyond`` share."""
+    p.add_argument("--out", metavar="DIR", default=out, help=f"folder (default {out})")
+    p.add_argument("--seeds", type=POSITIVE, default=5, help="seeds per experiment (default 5)")
+    p.add_argument("--workers", type=POSITIVE, help="worker processes (default: one per core)")
+    p.add_argument("--population", type=_at_least(2),
+                   help="a smaller population, to try it quickly (default: the configs', 80)")
+    p.add_argument("--trial-steps", type=POSITIVE, metavar="N",
+                   help=f"shorter trials, to try the pipeline quickly (default: the "
+                        f"configs'{steps})")
+    p.add_argument("--summary", action="store_true",
+                   help="run nothing: write summary.json from the parts of the study that are "
+                        "done, and print it (default off)")
+    _quiet_options(p, "the progress messages")
+
+
 def _quiet_options(p, what: str = "the progress bar") -> None:
     p.add_argument("--quiet", "-q", action="count", default=0,
                    help=f"hide {what}; twice: print nothing but errors (default: show all)")
@@ -768,11 +784,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(func=_cmd_analyze)
 
     p2 = sub.add_parser("reproduce", help="rerun the whole study end to end (resumable)")
-    p2.add_argument("--seeds", type=POSITIVE, default=5,
-                    help="seeds per experiment (default 5)")
-    p2.add_argument("--out", metavar="DIR", default="runs/reproduce",
-                    help="folder (default runs/reproduce)")
-    p2.add_argument("--workers", type=POSITIVE, help="worker processes (default: one per core)")
+    _study_options(p2, "runs/reproduce", ", 1000 control steps")
     p2.add_argument("--exp1-generations", type=POSITIVE, default=100,
                     help="experiment 1's generations (default 100)")
     p2.add_argument("--long", action="store_true",
@@ -780,17 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
     p2.add_argument("--exp2-generations", type=POSITIVE,
                     help="a shorter experiment 2, post-evaluated half-way and at its end "
                          "(default 50: at 24 and 50)")
-    p2.add_argument("--population", type=_at_least(2),
-                    help="a smaller population, to try it quickly (default: the configs', 80)")
     p2.add_argument("--grid", type=POSITIVE, default=21,
                     help="analysis grid cells per side (default 21)")
-    p2.add_argument("--trial-steps", type=POSITIVE, metavar="N",
-                    help="shorter trials, to try the pipeline quickly (default: the configs', "
-                         "1000 control steps)")
-    p2.add_argument("--summary", action="store_true",
-                    help="run nothing: write summary.json from the parts of the study that are "
-                         "done, and print it (default off)")
-    _quiet_options(p2, "the progress messages")
     p2.set_defaults(func=_cmd_reproduce)
 
     by = sub.add_parser("beyond", help="the beyond-the-paper study of BEYOND.md, on a study of "
@@ -798,24 +801,13 @@ def build_parser() -> argparse.ArgumentParser:
     by.add_argument("--study", metavar="DIR", default="results/study",
                     help="the khepera reproduce --long study it builds on: its lower level and "
                          "its experiment-2 runs as the baseline (default results/study)")
-    by.add_argument("--out", metavar="DIR", default="results/beyond",
-                    help="folder (default results/beyond)")
+    _study_options(by, "results/beyond")
     by.add_argument("--configs", metavar="DIR", default=str(beyond_mod.CONFIGS),
                     help="the beyond-the-paper configs (default examples/beyond)")
-    by.add_argument("--seeds", type=POSITIVE, default=5, help="seeds per experiment (default 5)")
-    by.add_argument("--workers", type=POSITIVE, help="worker processes (default: one per core)")
-    by.add_argument("--population", type=_at_least(2),
-                    help="a smaller population, to try it quickly (default: the configs', 80)")
-    by.add_argument("--trial-steps", type=POSITIVE, metavar="N",
-                    help="shorter trials, to try the pipeline quickly (default: the configs')")
     by.add_argument("--shrink", type=POSITIVE, default=1, metavar="N",
                     help="divide every generation count by N, to try the pipeline (default 1)")
     by.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
                     help="boundary-dimension's grids (default %(default)s)")
-    by.add_argument("--summary", action="store_true",
-                    help="run nothing: write summary.json from the parts that are done, and "
-                         "print it (default off)")
-    _quiet_options(by, "the progress messages")
     by.set_defaults(func=_cmd_beyond)
 
     b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")

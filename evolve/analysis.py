@@ -6,6 +6,8 @@
   turn sequence, with a measure of topological order against shuffled labels.
 * :func:`retention` — Experiment 3: the stable gamma_task(0) sets in the run's own maze and in
   that maze with every corridor length doubled.
+* :func:`stability` — how much of the post-evaluation's stable-goal count is chance: each task
+  set's goal estimated from many trials, and the post-evaluation's rule re-drawn from it.
 
 Every sweep runs in the run's own maze (its full parameters, whatever its depth, scale or
 width) unless said otherwise.
@@ -208,24 +210,102 @@ def retention(pool, cfg: Config, controller: Controller, lower, sets: list[int],
             "mazes": {"original": own.to_dict(), "enlarged": main["maze"]}}
 
 
+def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 100,
+              seed: int = 0, draws: int = 20000, progress: str | None = None) -> dict:
+    """How far the post-evaluation's stable-goal count is the controller's and how far the
+    luck of its few trials. Every task set runs ``trials`` trials (fresh noise, the run's maze),
+    which estimate its chance of reaching each goal (with a 95% Wilson interval for its most
+    frequent one); then the post-evaluation's rule, ``post_eval.trials`` trials a set and
+    stable at ``post_eval.stable_fraction`` of them, is drawn ``draws`` times from those chances
+    (seeded, so the answer is reproducible): the distribution of the stable-goal count the rule
+    gives this controller, and the chance of at least k stable goals for every k. The chances
+    are the estimates themselves (a plug-in), so their own uncertainty is in the intervals, not
+    in the distribution."""
+    labels = list(Evaluator(cfg).task.labels)
+    n_sets = len(controller.parameters["gamma_task0_sets"])
+    task_sets = np.repeat(np.arange(n_sets), trials)
+    res = _sweep(pool, cfg, controller, lower, len(task_sets),
+                 {"select": {"gamma_task0_sets": task_sets}}, seed, cfg.eval.batch_size,
+                 progress)
+    goal = np.asarray(res["goal_index"]).reshape(n_sets, trials)
+    # outcome k < len(labels): goal k; the last column: no goal
+    counts = np.stack([np.bincount(np.where(g >= 0, g, len(labels)), minlength=len(labels) + 1)
+                       for g in goal])
+    chances = counts / trials
+    n_rule, rule = cfg.post_eval.trials, cfg.post_eval.stable_fraction
+    n_stable, n_found = rule_draws(chances, n_rule, rule, draws, np.random.default_rng(seed))
+    dist = np.bincount(n_stable, minlength=len(labels) + 1) / draws
+    sets = []
+    for i in range(n_sets):
+        k = int(np.argmax(counts[i, :len(labels)]))
+        p = float(chances[i, k]) if counts[i, k] else 0.0
+        sets.append({"set": i, "most_frequent": labels[k] if counts[i, k] else None,
+                     "chance": p, "interval": _wilson(int(counts[i, k]), trials),
+                     "stable_by_estimate": bool(counts[i, k] and p >= rule),
+                     "counts": {**{lab: int(c) for lab, c in zip(labels, counts[i]) if c},
+                                **({"none": int(counts[i, -1])} if counts[i, -1] else {})}})
+    goals_estimate = {r["most_frequent"] for r in sets if r["stable_by_estimate"]}
+    return {"trials": trials, "draws": draws, "rule": {"trials": n_rule, "stable_fraction": rule},
+            "labels": labels, "sets": sets,
+            "stable_goals_by_estimate": len(goals_estimate),
+            "goals_found": len({lab for lab, c in zip(labels, counts.sum(axis=0)) if c}),
+            "stable_goals_distribution": dist.tolist(),
+            "stable_goals_mean": float(n_stable.mean()),
+            "stable_goals_at_least": {str(k): float(dist[k:].sum())
+                                      for k in range(len(labels) + 1)},
+            "goals_found_mean": float(n_found.mean())}
+
+
+def rule_draws(chances: np.ndarray, n_rule: int, rule: float, draws: int,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The post-evaluation's rule drawn ``draws`` times: ``chances`` (sets, goals + 1) each
+    set's chance of each goal (the last column: none); each draw gives every set ``n_rule``
+    trials, takes its most frequent goal (the first of a tie, as the post-evaluation does) as
+    stable if it has at least ``rule`` of them, and counts the distinct stable goals and the
+    goals found. Returns the two counts, (draws,) each."""
+    n_goals = chances.shape[1] - 1
+    stable = np.zeros((draws, n_goals), dtype=bool)
+    found = np.zeros((draws, n_goals), dtype=bool)
+    rows = np.arange(draws)
+    for p in chances:
+        c = rng.multinomial(n_rule, p, size=draws)[:, :n_goals]
+        top = np.argmax(c, axis=1)
+        ok = c[rows, top] / n_rule >= rule
+        stable[rows[ok], top[ok]] = True
+        found |= c > 0
+    return stable.sum(axis=1), found.sum(axis=1)
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    """The 95% Wilson score interval of a binomial proportion k / n."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
+
+
 def _mode(labels) -> str:
     vals, counts = np.unique(labels, return_counts=True)
     return str(vals[np.argmax(counts)])
 
 
 # ---------------------------------------------------------------------- on run folders
-ANALYSES = ("control-phase", "task-phase", "retention")
-FIGURE = {"control-phase": "fig3", "task-phase": "fig5", "retention": "fig6"}
+ANALYSES = ("control-phase", "task-phase", "retention", "stability")
+FIGURE = {"control-phase": "fig3", "task-phase": "fig5", "retention": "fig6",
+          "stability": "stability"}
 NEEDS = {"control-phase": ("control_bias_sets", "a tmaze run"),
          "task-phase": ("gamma_task0_sets", "an eight-goal run"),
-         "retention": ("gamma_task0_sets", "an eight-goal run")}
+         "retention": ("gamma_task0_sets", "an eight-goal run"),
+         "stability": ("gamma_task0_sets", "an eight-goal run")}
+TRIALS = {"retention": 5, "stability": 100}  # the default trials per set
 
 
 def output_paths(name: str, base: Path, out: str | Path | None = None,
                  json_path: str | Path | None = None, tag: str = "") -> list[Path]:
     """The files an analysis writes: its figure (``out``, default ``BASE/fig3.png``,
-    ``fig5.png`` or ``fig6.png``), its numbers (``json_path``, default
-    ``BASE/control_phase.json``, ``task_phase.json`` or ``retention.json``) and, for
+    ``fig5.png``, ``fig6.png`` or ``stability.png``), its numbers (``json_path``, default
+    ``BASE/control_phase.json``, ``task_phase.json``, ``retention.json`` or
+    ``stability.json``) and, for
     retention, the two logs of Figure 6 (``BASE/fig6_original.mcap``, ``fig6_enlarged.mcap``).
     ``tag`` goes before each default name's extension (``-gen3-ind0``: a past individual)."""
     paths = [Path(out) if out else base / f"{FIGURE[name]}{tag}.png",
@@ -244,7 +324,7 @@ def refuse_existing(paths: list[Path], force: bool) -> None:
 
 
 def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
-            span: tuple[float, float] = (-10.0, 10.0), trials: int = 5, seed: int = 0,
+            span: tuple[float, float] = (-10.0, 10.0), trials: int | None = None, seed: int = 0,
             out: str | Path | None = None, json_path: str | Path | None = None,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False) -> tuple[dict, str, list[Path]]:
@@ -252,7 +332,9 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``. Returns
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
-    are refused before the sweep, unless ``force``."""
+    are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
+    default 5) or per set (stability, default 100)."""
+    trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
     lower_path = base / "lower.json"
@@ -280,6 +362,19 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
         summary = "; ".join(f"{k.replace('_', ' ')} {v['observed']:.3f} (shuffled "
                             f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
                             for k, v in result["order"].items())
+    elif name == "stability":
+        result = stability(pool, cfg, controller, lower, trials=trials, seed=seed,
+                           progress=progress)
+        own = _own_post_eval(base, controller) if generation is None else None
+        if own is not None:  # what the run's own post-evaluation counted, for comparison
+            result["post_eval"] = {"path": str(own[0]), "stable_goals": len(
+                {r["most_frequent"] for r in own[1] if r["stable"]})}
+        plots.plot_stability(result, figure)
+        at_least = result["stable_goals_at_least"]
+        summary = (f"{result['stable_goals_by_estimate']} sets' goals stable by the estimate "
+                   f"of {trials} trials a set; the post-evaluation's rule "
+                   f"({result['rule']['trials']} trials) counts {result['stable_goals_mean']:.2f}"
+                   f" stable goals on average, at least 6 with chance {at_least.get('6', 0):.2f}")
     else:
         post = base / "post_eval.json"
         if generation is not None:  # a past individual: its own post-evaluation
@@ -312,11 +407,11 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
 
 
 def _own_post_eval(base: Path, controller: Controller) -> tuple[Path, list] | None:
-    """The post-evaluation of this controller's generation, as (path, its sets): the run's
-    ``post_eval.json``, or the one ``khepera reproduce`` kept beside a mark's controller
-    (``post_eval_genG.json`` beside ``best_genG.json``, generation G - 1 counted from 0)."""
+    """The post-evaluation of this controller's generation, as (path, its sets): the one
+    ``khepera reproduce`` kept for a mark (``post_eval_genG.json``, generation G - 1 counted
+    from 0), which a run carried on past the mark keeps, else the run's ``post_eval.json``."""
     g = controller.provenance.get("generation")
-    for path in (base / "post_eval.json", base / f"post_eval_gen{(g or 0) + 1}.json"):
+    for path in (base / f"post_eval_gen{(g or 0) + 1}.json", base / "post_eval.json"):
         if path.exists():
             post = json.loads(path.read_text())
             if post.get("generation") == g:

@@ -742,7 +742,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("analysis", choices=(*analysis.ANALYSES, "compare-flat",
                                         "boundary-dimension"),
                    help="control-phase: Figure 3 (a tmaze run); task-phase: Figure 5; "
-                        "retention: Figure 6 (eight-goal runs); compare-flat: a flat network "
+                        "retention: Figure 6 (eight-goal runs); stability: how much of the "
+                        "post-evaluation's stable-goal count is chance (each set's goal "
+                        "estimated from --trials trials, the post-evaluation's rule re-drawn "
+                        "from it); compare-flat: a flat network "
                         "beside each run; boundary-dimension: the box-counting dimension of "
                         "Figure 5's boundaries at --grids resolutions, with baselines and "
                         "--zoom zooms (RUN_DIR/boundary_dimension.png and .json)")
@@ -751,8 +754,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--grid", type=POSITIVE, default=21, help="cells per side (default 21)")
     a.add_argument("--range", default="-10,10",
                    help="task-phase: gamma_task(0) range LO,HI (default -10,10)")
-    a.add_argument("--trials", type=POSITIVE, default=5,
-                   help="retention: trials per set and maze (default 5)")
+    a.add_argument("--trials", type=POSITIVE,
+                   help="retention: trials per set and maze (default 5); stability: trials per "
+                        "set (default 100)")
     a.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
                    metavar="N1,N2,...",
                    help="boundary-dimension: increasing cells per side, one sweep each over "

@@ -10,10 +10,12 @@ carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
   exp2/seedS-flat        the three-arm comparison's flat arms beside each experiment-2 run, same
   exp2/seedS-flat-pretrained   population, generations and seed (compare-flat)
   exp3/seedS.json, .png  experiment 3 on each experiment-2 run at generation 50
+  stability/seedS.json, .png   how much of each experiment-2 run's stable-goal count at
+                         generation 50 is the luck of its post-evaluation's 10 trials a set
   fig3.png, fig5.png, fig6.png, compare_flat.png and their JSON, summary.json
 
 The order: experiment 1; experiment 2 to 24 then 50 generations (every seed reaching a mark
-before any goes past it); Figures 3, 5 and 6 and experiment 3; the same with motor noise; the
+before any goes past it); Figures 3, 5 and 6, experiment 3 and the stability; the same with motor noise; the
 three arms; then, with ``--long``, both experiment-2 stages to 200. A study stopped at any
 point has whole rows.
 
@@ -28,6 +30,8 @@ import json
 import statistics
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
 from evolve import analysis, boundary
@@ -218,8 +222,34 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 "changes": [f"{x['original']}->{x['enlarged']}" for x in r["sets"]]}
     if exp3:
         summary["exp3"] = exp3
+    stab = {s: r for s in seed_list
+            if (r := read_json(out / "stability" / f"seed{s}.json")) is not None}
+    if len(stab) == len(seed_list):
+        summary["stability"] = stability_summary(stab)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
+    """Per run (``results``: key -> ``analyze stability``'s result), the stable goals held by a
+    set at the rule's fraction by the estimate, and the chance that the post-evaluation's rule
+    counts at least ``stable``; and the chance that at least ``seeds`` of the runs do so
+    (independent runs: the Poisson-binomial tail)."""
+    per = {str(k): {"stable_goals_by_estimate": r["stable_goals_by_estimate"],
+                    "stable_goals_mean": r["stable_goals_mean"],
+                    f"chance_at_least_{stable}": r["stable_goals_at_least"].get(str(stable), 0.0),
+                    "post_eval_stable_goals": (r.get("post_eval") or {}).get("stable_goals"),
+                    "generation": r["controller"]["generation"] + 1}
+           for k, r in results.items()}
+    dist = np.array([1.0])  # the number of runs reaching ``stable``, by convolution
+    for r in per.values():
+        p = r[f"chance_at_least_{stable}"]
+        dist = np.convolve(dist, [1 - p, p])
+    return {"runs": per, f"expected_runs_with_{stable}": float(sum(
+                r[f"chance_at_least_{stable}"] for r in per.values())),
+            f"chance_{seeds}_or_more_runs_with_{stable}": float(dist[seeds:].sum()),
+            "stable_goals_by_estimate": stats([r["stable_goals_by_estimate"]
+                                               for r in per.values()])}
 
 
 def fmt_range(st: dict) -> str:
@@ -246,6 +276,15 @@ def format_summary(summary: dict) -> str:
         lines.append(f"experiment 3, seed {s}: " + (r["error"] if "error" in r else
                      f"{r['scales']['2']['retained']} of {r['scales']['2']['of']} stable sets "
                      f"keep their goal at scale 2"))
+    st = summary.get("stability")
+    if st:
+        g = sorted({r["generation"] for r in st["runs"].values()})
+        lines.append(f"stability at generation {', '.join(map(str, g))}: goals held by a set at "
+                     f"the rule's fraction {fmt_range(st['stable_goals_by_estimate'])}; "
+                     f"chance the rule counts >= 6"
+                     f" by seed " + ", ".join(f"{r['chance_at_least_6']:.2f}"
+                                              for r in st["runs"].values())
+                     + f"; >= 3 such seeds with chance {st['chance_3_or_more_runs_with_6']:.2f}")
     cf = summary.get("compare_flat")
     if cf:
         lines.append("three arms, stable goals (median): " + ", ".join(
@@ -257,13 +296,17 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
               mark: int) -> None:
     """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
     goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in
-    ``exp3/seedS``, with the figure of the best one copied to ``fig6.png``."""
+    ``exp3/seedS``, with the figure of the best one copied to ``fig6.png``; the stability of
+    every experiment-2 run's count of stable goals at ``mark``, in ``stability/seedS``."""
     best = max(exp2, key=lambda r: (json.loads((r / f"post_eval_gen{mark}.json").read_text())
                                     ["stable_goals"], str(r)))
     jobs = [("control-phase", lower, out / "fig3.png", out / "control_phase.json"),
             ("task-phase", best, out / "fig5.png", out / "task_phase.json")]
     jobs += [("retention", run, out / "exp3" / f"{run.name}.png",
               out / "exp3" / f"{run.name}.json") for run in exp2]
+    # how much of each run's stable-goal count at the mark is the luck of its 10 trials a set
+    jobs += [("stability", run / f"best_gen{mark}.json", out / "stability" / f"{run.name}.png",
+              out / "stability" / f"{run.name}.json") for run in exp2]
     for name, run, fig, js in jobs:
         analyse_once(name, run, fig, js, workers, quiet, grid=grid)
     fig6 = out / "exp3" / f"{best.name}.png"

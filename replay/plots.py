@@ -503,3 +503,64 @@ def plot_compare_flat(summary: dict, path: str | Path) -> Path:
                bbox_to_anchor=(0.5, 0.0), ncol=len(arms),
                fontsize=8.5, frameon=False)
     return save_figure(fig, path)
+
+
+# ---------------------------------------------------------------------- stability
+def plot_stability(result: dict, path: str | Path) -> Path:
+    """Left: each task set's chances of reaching each goal (a bar of stacked outcomes, in the
+    sequences' fixed colours; the 95% interval of its most frequent goal as a whisker), with the
+    post-evaluation's stable fraction as a line. Right: the stable-goal count the
+    post-evaluation's rule gives, drawn again and again from those chances, with the count the
+    run's own post-evaluation made."""
+    sets, labels, rule = result["sets"], result["labels"], result["rule"]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [3, 2]})
+    n = result["trials"]
+    y = np.arange(len(sets))
+    for r, yy in zip(sets, y):
+        left = 0.0
+        order = sorted(r["counts"], key=lambda lab: (lab != r["most_frequent"], lab == "none",
+                                                     lab))
+        for lab in order:
+            w = r["counts"][lab] / n
+            colour = NO_TURN_COLOUR if lab == "none" else sequence_colour(lab)
+            ax.barh(yy, w, left=left, color=colour, edgecolor="white", lw=0.5)
+            if w >= 0.09:
+                ax.text(left + w / 2, yy, "no goal" if lab == "none" else lab, ha="center",
+                        va="center", fontsize=7, color=_text_colour(colour))
+            left += w
+        if r["most_frequent"] is not None:
+            lo, hi = r["interval"]
+            ax.plot([lo, hi], [yy + 0.3, yy + 0.3], color="black", lw=1)
+            ax.plot([r["chance"]], [yy + 0.3], "k|", ms=5)
+    ax.axvline(rule["stable_fraction"], color="black", ls="--", lw=1,
+               label=f"stable: at least {rule['stable_fraction']:.0%} of trials")
+    ax.set_yticks(y, [f"set {r['set']}" for r in sets])
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel(f"share of {n} trials reaching each goal (whisker: 95% interval of the "
+                  f"most frequent)", fontsize=8.5)
+    ax.set_title(f"each task set's goals: {result['stable_goals_by_estimate']} goals held by a "
+                 f"set at {rule['stable_fraction']:.0%} or more", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize=8, frameon=False)
+    dist = np.asarray(result["stable_goals_distribution"])
+    k = np.arange(len(dist))
+    bars = bx.bar(k, dist, color="tab:blue", width=0.7)
+    bx.bar_label(bars, labels=[f"{v:.2f}" if v >= 0.005 else "" for v in dist], fontsize=7,
+                 padding=1)
+    own = result.get("post_eval")
+    if own is not None:
+        bx.axvline(own["stable_goals"], color="tab:red", lw=1.5,
+                   label=f"the run's post-evaluation: {own['stable_goals']}")
+        bx.legend(loc="upper left", fontsize=8, frameon=False)
+    bx.set_xticks(k)
+    bx.set_xlim(-0.6, len(dist) - 0.4)
+    bx.set_ylim(0, max(0.1, dist.max() * 1.2))
+    bx.set_xlabel(f"stable goals the post-evaluation's rule counts ({rule['trials']} trials a "
+                  f"set)", fontsize=8.5)
+    bx.set_ylabel("chance")
+    six = result["stable_goals_at_least"].get("6", 0.0)
+    bx.set_title(f"mean {result['stable_goals_mean']:.2f}; at least 6 with chance {six:.2f}\n"
+                 f"({result['draws']:,} draws from the estimated chances)", fontsize=10)
+    bx.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, path)

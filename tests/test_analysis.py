@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from evolve.analysis import topological_order
+from evolve.analysis import rule_draws, topological_order
 from khepera_mj.controller import load_controller
 from cli_helper import TINY_EIGHT_GOAL, khepera
 
@@ -55,6 +55,43 @@ def test_topological_order_sees_clusters():
     assert o["all_three_turns"]["observed"] > o["all_three_turns"]["shuffled_mean"]
 
 
+
+
+def test_rule_draws_follow_the_binomial():
+    # one set at 70% on goal 0 (else no goal): the rule's 10 trials find it stable with
+    # P(Binomial(10, 0.7) >= 7) = 0.6496; a set sure of goal 1 always counts; a set split
+    # 50/50 between goals 2 and 3 still counts, on one or the other, with 2 x P(Binomial(10,
+    # 0.5) >= 7) = 0.34375
+    chances = np.array([[0.7, 0, 0, 0, 0.3], [0, 1, 0, 0, 0], [0, 0, 0.5, 0.5, 0]])
+    stable, found = rule_draws(chances, 10, 0.7, 40000, np.random.default_rng(1))
+    p0, p2 = 0.6496, 0.34375
+    assert stable.min() >= 1 and stable.max() <= 3
+    assert abs(np.mean(stable == 3) - p0 * p2) < 0.01
+    assert abs(np.mean(stable == 1) - (1 - p0) * (1 - p2)) < 0.01
+    assert np.all(found >= 3) and np.mean(found == 4) > 0.99  # goal 0 seen unless 0 of 10
+    # ties go to the first goal, as the post-evaluation's rule takes them
+    s, _ = rule_draws(np.array([[0.5, 0.5, 0.0]]), 2, 0.5, 1000, np.random.default_rng(0))
+    assert np.all(s == 1)
+
+
+def test_stability_on_a_real_run(runs, tmp_path):
+    _, e = runs
+    js, png = tmp_path / "st.json", tmp_path / "st.png"
+    r = khepera("analyze", "stability", e, "--trials", 3, "--json", js, "--out", png,
+                "--workers", 1, "--quiet")
+    assert r.stdout.startswith("stability: ") and png.read_bytes()[:4] == b"\x89PNG"
+    res = json.loads(js.read_text())
+    assert len(res["sets"]) == 12 and res["trials"] == 3
+    assert all(sum(s["counts"].values()) == 3 for s in res["sets"])
+    assert res["rule"] == {"trials": 10, "stable_fraction": 0.7}
+    assert abs(sum(res["stable_goals_distribution"]) - 1) < 1e-9
+    at_least = [res["stable_goals_at_least"][str(k)] for k in range(9)]
+    assert at_least[0] == 1.0 and all(a >= b for a, b in zip(at_least, at_least[1:]))
+    post = json.loads((e / "post_eval.json").read_text())
+    assert res["post_eval"]["stable_goals"] == post["stable_goals"]
+    for s in res["sets"]:  # the chance and interval of each set's most frequent goal
+        lo, hi = s["interval"]
+        assert 0 <= lo <= s["chance"] <= hi <= 1
 
 
 def test_compare_flat_evolves_the_flat_counterparts(runs, tmp_path):

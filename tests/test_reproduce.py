@@ -39,6 +39,14 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     for s in ("1", "2"):
         r = summary["exp3"][s]
         assert ("error" in r and "stable" in r["error"]) or set(r["scales"]) == {"1.5", "2", "3"}
+    # the stability of every experiment-2 seed's count at the last mark, and their combination
+    st = summary["stability"]
+    assert set(st["runs"]) == {"1", "2"} and all(r["generation"] == 2 for r in st["runs"].values())
+    p = [r["chance_at_least_6"] for r in st["runs"].values()]
+    assert abs(st["expected_runs_with_6"] - sum(p)) < 1e-12
+    assert 0 <= st["chance_3_or_more_runs_with_6"] <= 1e-12  # two seeds cannot make three
+    for s in (1, 2):
+        assert (out / "stability" / f"seed{s}.png").exists()
     for fig in ("fig3.png", "fig5.png", "compare_flat.png"):
         assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     arms = summary["compare_flat"]
@@ -56,6 +64,7 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     assert lines[0].startswith("experiment 1: 2 seeds")
     assert any(x.startswith("experiment 2, motor noise, generation 2: found") for x in lines)
     assert any(x.startswith("three arms, stable goals (median): hierarchical") for x in lines)
+    assert any(x.startswith("stability at generation 2: ") for x in lines)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
 
 

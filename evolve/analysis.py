@@ -256,6 +256,29 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
             "goals_found_mean": float(n_found.mean())}
 
 
+def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
+    """Per run (``results``: key -> ``analyze stability``'s result), the stable goals held by a
+    set at the rule's fraction by the estimate, and the chance that the post-evaluation's rule
+    counts at least ``stable``; and the chance that at least ``seeds`` of the runs do so
+    (independent runs: the Poisson-binomial tail)."""
+    per = {str(k): {"stable_goals_by_estimate": r["stable_goals_by_estimate"],
+                    "stable_goals_mean": r["stable_goals_mean"],
+                    f"chance_at_least_{stable}": r["stable_goals_at_least"].get(str(stable), 0.0),
+                    "post_eval_stable_goals": (r.get("post_eval") or {}).get("stable_goals"),
+                    "generation": r["controller"]["generation"] + 1}
+           for k, r in results.items()}
+    est = [r["stable_goals_by_estimate"] for r in per.values()]
+    dist = np.array([1.0])  # the number of runs reaching ``stable``, by convolution
+    for r in per.values():
+        p = r[f"chance_at_least_{stable}"]
+        dist = np.convolve(dist, [1 - p, p])
+    return {"runs": per, f"expected_runs_with_{stable}": float(sum(
+                r[f"chance_at_least_{stable}"] for r in per.values())),
+            f"chance_{seeds}_or_more_runs_with_{stable}": float(dist[seeds:].sum()),
+            "stable_goals_by_estimate": {"median": statistics.median(est), "min": min(est),
+                                         "max": max(est), "n": len(est), "of": len(est)}}
+
+
 def rule_draws(chances: np.ndarray, n_rule: int, rule: float, draws: int,
                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """The post-evaluation's rule drawn ``draws`` times: ``chances`` (sets, goals + 1) each

@@ -219,6 +219,8 @@ def _cmd_analyze(args) -> int:
     if args.analysis == "compare-flat":
         return _compare_flat(args)
     _check_out(args.out, ".png", "--out")
+    if args.analysis == "stability" and len(args.run) > 1:
+        return _stability_of_runs(args)
     if len(args.run) != 1:
         raise RunError(f"{args.analysis} takes one run folder, got {len(args.run)}")
     if args.individual is not None and args.generation is None:
@@ -238,6 +240,26 @@ def _cmd_analyze(args) -> int:
                 progress=None if args.quiet else args.analysis, generation=args.generation,
                 individual=args.individual, force=args.force)
     _say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
+    return 0
+
+
+def _stability_of_runs(args) -> int:
+    """``analyze stability`` of several runs, each to its own default files, and the chance
+    that the post-evaluation's rule counts at least 6 stable goals in at least 3 of them."""
+    if args.out or args.json or args.generation is not None:
+        raise UsageError("stability of several runs writes each run's own stability.png and "
+                         ".json: leave out --out, --json and --generation, or give one run")
+    results = {}
+    with make_pool(args.workers, args.scheduler, args.connect_timeout) as pool:
+        for run in args.run:
+            results[run], summary, paths = analysis.analyze(
+                "stability", run, pool, trials=args.trials, seed=args.seed,
+                progress=None if args.quiet else f"stability {run}", force=args.force)
+            _say(args, f"{run}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
+    st = analysis.stability_summary(results)
+    _say(args, f"{len(results)} runs: >= 6 stable goals expected in "
+               f"{st['expected_runs_with_6']:.2f} of them; in at least 3 with chance "
+               f"{st['chance_3_or_more_runs_with_6']:.2f}")
     return 0
 
 
@@ -750,7 +772,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "Figure 5's boundaries at --grids resolutions, with baselines and "
                         "--zoom zooms (RUN_DIR/boundary_dimension.png and .json)")
     a.add_argument("run", metavar="RUN_DIR", nargs="+",
-                   help="a run folder (compare-flat: one or more hierarchical eight-goal runs)")
+                   help="a run folder (compare-flat: one or more hierarchical eight-goal runs; "
+                        "stability: one or more eight-goal runs, and the chance that at least 3 "
+                        "count 6 stable goals)")
     a.add_argument("--grid", type=POSITIVE, default=21, help="cells per side (default 21)")
     a.add_argument("--range", default="-10,10",
                    help="task-phase: gamma_task(0) range LO,HI (default -10,10)")

@@ -31,7 +31,6 @@ import statistics
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
 from evolve import analysis, boundary
@@ -225,31 +224,9 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     stab = {s: r for s in seed_list
             if (r := read_json(out / "stability" / f"seed{s}.json")) is not None}
     if len(stab) == len(seed_list):
-        summary["stability"] = stability_summary(stab)
+        summary["stability"] = analysis.stability_summary(stab)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
-
-
-def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
-    """Per run (``results``: key -> ``analyze stability``'s result), the stable goals held by a
-    set at the rule's fraction by the estimate, and the chance that the post-evaluation's rule
-    counts at least ``stable``; and the chance that at least ``seeds`` of the runs do so
-    (independent runs: the Poisson-binomial tail)."""
-    per = {str(k): {"stable_goals_by_estimate": r["stable_goals_by_estimate"],
-                    "stable_goals_mean": r["stable_goals_mean"],
-                    f"chance_at_least_{stable}": r["stable_goals_at_least"].get(str(stable), 0.0),
-                    "post_eval_stable_goals": (r.get("post_eval") or {}).get("stable_goals"),
-                    "generation": r["controller"]["generation"] + 1}
-           for k, r in results.items()}
-    dist = np.array([1.0])  # the number of runs reaching ``stable``, by convolution
-    for r in per.values():
-        p = r[f"chance_at_least_{stable}"]
-        dist = np.convolve(dist, [1 - p, p])
-    return {"runs": per, f"expected_runs_with_{stable}": float(sum(
-                r[f"chance_at_least_{stable}"] for r in per.values())),
-            f"chance_{seeds}_or_more_runs_with_{stable}": float(dist[seeds:].sum()),
-            "stable_goals_by_estimate": stats([r["stable_goals_by_estimate"]
-                                               for r in per.values()])}
 
 
 def fmt_range(st: dict) -> str:

@@ -92,6 +92,12 @@ def test_stability_on_a_real_run(runs, tmp_path):
     for s in res["sets"]:  # the chance and interval of each set's most frequent goal
         lo, hi = s["interval"]
         assert 0 <= lo <= s["chance"] <= hi <= 1
+    # several runs: each its own files, and the chance that 3 of them count 6 (2 runs: none)
+    r = khepera("analyze", "stability", e, e, "--trials", 2, "--workers", 1, "--quiet", "--force")
+    assert (e / "stability.json").exists() and (e / "stability.png").exists()
+    assert r.stdout.splitlines()[-1].endswith("in at least 3 with chance 0.00")
+    r = khepera("analyze", "stability", e, e, "--json", js, check=False)
+    assert r.returncode == 2 and "leave out --out, --json" in r.stderr
 
 
 def test_compare_flat_evolves_the_flat_counterparts(runs, tmp_path):

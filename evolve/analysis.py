@@ -221,12 +221,11 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
     gives this controller, and the chance of at least k stable goals for every k. The chances
     are the estimates themselves (a plug-in), so their own uncertainty is in the intervals, not
     in the distribution."""
-    labels = list(Evaluator(cfg).task.labels)
-    n_sets = len(controller.parameters["gamma_task0_sets"])
-    task_sets = np.repeat(np.arange(n_sets), trials)
-    res = _sweep(pool, cfg, controller, lower, len(task_sets),
-                 {"select": {"gamma_task0_sets": task_sets}}, seed, cfg.eval.batch_size,
-                 progress)
+    task = Evaluator(cfg).task
+    labels, n_sets = list(task.labels), task.n_epochs  # a set: one of the task's epochs
+    epochs = np.repeat(np.arange(n_sets), trials)
+    res = _sweep(pool, cfg, controller, lower, len(epochs), task.controller_args(epochs), seed,
+                 cfg.eval.batch_size, progress)
     goal = np.asarray(res["goal_index"]).reshape(n_sets, trials)
     # outcome k < len(labels): goal k; the last column: no goal
     counts = np.stack([np.bincount(np.where(g >= 0, g, len(labels)), minlength=len(labels) + 1)

@@ -43,7 +43,7 @@ class Replay:
     """The recorded commands stepped through a ``Batch`` from the recorded starts."""
 
     def __init__(self, model, controls: np.ndarray, starts: np.ndarray):
-        self.model, self.controls, self.starts = model, controls, starts
+        self.controls, self.starts = controls, starts
         self.n, self.steps, _ = controls.shape
         self.nsub = substeps(model, CONTROL_DT)
         self.batch = Batch(model, nsim=self.n, nthread=1)
@@ -91,9 +91,9 @@ def main() -> None:
     params = {k: v[trials.individual] for k, v in ev.layout.decode_population(bits).items()}
     rec = _Controls()
 
-    class _End:
+    class _End:  # the robots' last positions
         def start(self, sim, ctrl):
-            self.sim = sim
+            pass
 
         def step(self, sim, ctrl, ir_in):
             self.qpos = sim.qpos.copy()

@@ -512,7 +512,7 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     post-evaluation's stable fraction as a line. Right: the stable-goal count the
     post-evaluation's rule gives, drawn again and again from those chances, with the count the
     run's own post-evaluation made."""
-    sets, labels, rule = result["sets"], result["labels"], result["rule"]
+    sets, rule = result["sets"], result["rule"]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [3, 2]})
     n = result["trials"]
     y = np.arange(len(sets))

@@ -184,12 +184,12 @@ def retention(pool, cfg: Config, controller: Controller, lower, sets: list[int],
     for f in scales:
         mazes[f"x{f:g}"] = (enlarged(own, f), int(round(cfg.fitness.steps * f)))
     out = {}
+    # a set is one of the task's epochs, selected as the task's evaluation selects it
+    epochs = np.repeat(np.array(sets, dtype=int), trials)
+    args = Evaluator(cfg).task.controller_args(epochs)
     for key, (maze, steps) in mazes.items():
-        n = len(sets) * trials
-        task_sets = np.repeat(np.array(sets, dtype=int), trials)
-        res = _sweep(pool, cfg, controller, lower, n, {"select": {"gamma_task0_sets": task_sets}},
-                     seed, cfg.eval.batch_size, progress and f"{progress} {key}",
-                     maze=maze.to_dict(), steps=steps)
+        res = _sweep(pool, cfg, controller, lower, len(epochs), args, seed, cfg.eval.batch_size,
+                     progress and f"{progress} {key}", maze=maze.to_dict(), steps=steps)
         out[key] = cell_labels(res).reshape(len(sets), trials)
     by_scale = {}
     for f in scales:

@@ -349,10 +349,13 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             span: tuple[float, float] = (-10.0, 10.0), trials: int | None = None, seed: int = 0,
             out: str | Path | None = None, json_path: str | Path | None = None,
             progress: str | None = None, generation: int | None = None,
-            individual: int | None = None, force: bool = False) -> tuple[dict, str, list[Path]]:
+            individual: int | None = None, force: bool = False,
+            motor_noise: bool | None = None) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
-    default its fittest): a past individual of the run, from its ``run.sqlite``. Returns
+    default its fittest): a past individual of the run, from its ``run.sqlite``.
+    ``motor_noise`` (stability only): the motor noise on or off whatever the run had, its
+    files named ``-motor-noise-on`` / ``-off`` (and compared with no post-evaluation). Returns
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
     default 5) or per set (stability, default 100)."""
@@ -367,6 +370,11 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                        f"carries {', '.join(controller.sets) or 'no parameter sets'}")
     tag = "" if generation is None else \
         f"-gen{generation}-ind{controller.provenance['individual']}"
+    if motor_noise is not None:
+        if name != "stability":
+            raise ValueError(f"motor_noise is for stability, not {name}")
+        cfg = cfg.replace(sim={"motor_noise": motor_noise})
+        tag += f"-motor-noise-{'on' if motor_noise else 'off'}"
     paths = output_paths(name, base, out, json_path, tag)
     refuse_existing(paths, force)
     figure, js = paths[:2]
@@ -387,7 +395,9 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     elif name == "stability":
         result = stability(pool, cfg, controller, lower, trials=trials, seed=seed,
                            progress=progress)
-        own = _own_post_eval(base, controller) if generation is None else None
+        result["motor_noise"] = cfg.sim.motor_noise
+        own = _own_post_eval(base, controller) \
+            if generation is None and motor_noise is None else None
         if own is not None:  # what the run's own post-evaluation counted, for comparison
             result["post_eval"] = {"path": str(own[0]), "stable_goals": len(
                 {r["most_frequent"] for r in own[1] if r["stable"]})}

@@ -219,6 +219,8 @@ def _cmd_analyze(args) -> int:
     if args.analysis == "compare-flat":
         return _compare_flat(args)
     _check_out(args.out, ".png", "--out")
+    if args.motor_noise is not None and args.analysis != "stability":
+        raise UsageError(f"--motor-noise is for stability, not {args.analysis}")
     if args.analysis == "stability" and len(args.run) > 1:
         return _stability_of_runs(args)
     if len(args.run) != 1:
@@ -238,9 +240,13 @@ def _cmd_analyze(args) -> int:
                 args.analysis, args.run[0], pool, grid=args.grid, span=span,
                 trials=args.trials, seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
-                individual=args.individual, force=args.force)
+                individual=args.individual, force=args.force, motor_noise=_motor_noise(args))
     _say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     return 0
+
+
+def _motor_noise(args) -> bool | None:
+    return None if args.motor_noise is None else args.motor_noise == "on"
 
 
 def _stability_of_runs(args) -> int:
@@ -254,7 +260,8 @@ def _stability_of_runs(args) -> int:
         for run in args.run:
             results[run], summary, paths = analysis.analyze(
                 "stability", run, pool, trials=args.trials, seed=args.seed,
-                progress=None if args.quiet else f"stability {run}", force=args.force)
+                progress=None if args.quiet else f"stability {run}", force=args.force,
+                motor_noise=_motor_noise(args))
             _say(args, f"{run}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     st = analysis.stability_summary(results)
     _say(args, f"{len(results)} runs: >= 6 stable goals expected in "
@@ -792,6 +799,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--noiseless", action="store_true",
                    help="boundary-dimension: sensor and motor noise off (default: the "
                         "run's)")
+    a.add_argument("--motor-noise", choices=("on", "off"),
+                   help="stability: the motor noise on or off whatever the run evolved with, "
+                        "e.g. how a controller evolved without noise fares with it; files "
+                        "named stability-motor-noise-on.png and .json (default: the run's)")
     a.add_argument("--seed", type=NONNEGATIVE, default=0,
                    help="noise seed of the sweep (default 0)")
     a.add_argument("--out", metavar="FILE.png|DIR",

@@ -562,5 +562,7 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     bx.set_title(f"mean {result['stable_goals_mean']:.2f}; at least 6 with chance {six:.2f}\n"
                  f"({result['draws']:,} draws from the estimated chances)", fontsize=10)
     bx.grid(axis="y", alpha=0.3)
+    if "motor_noise" in result:
+        fig.suptitle(f"motor noise {'on' if result['motor_noise'] else 'off'}", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

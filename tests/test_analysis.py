@@ -98,6 +98,16 @@ def test_stability_on_a_real_run(runs, tmp_path):
     assert r.stdout.splitlines()[-1].endswith("in at least 3 with chance 0.00")
     r = khepera("analyze", "stability", e, e, "--json", js, check=False)
     assert r.returncode == 2 and "leave out --out, --json" in r.stderr
+    # motor noise on for a run evolved without it: files of their own, no post-evaluation
+    # to compare with (it counted noiseless trials)
+    khepera("analyze", "stability", e, "--trials", 2, "--motor-noise", "on", "--workers", 1,
+            "--quiet")
+    noisy = json.loads((e / "stability-motor-noise-on.json").read_text())
+    assert noisy["motor_noise"] is True and "post_eval" not in noisy
+    assert json.loads((e / "stability.json").read_text())["motor_noise"] is False
+    assert (e / "stability-motor-noise-on.png").exists()
+    r = khepera("analyze", "task-phase", e, "--motor-noise", "on", check=False)
+    assert r.returncode == 2 and "--motor-noise is for stability" in r.stderr
 
 
 def test_compare_flat_evolves_the_flat_counterparts(runs, tmp_path):

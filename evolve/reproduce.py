@@ -11,12 +11,14 @@ carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
   exp2/seedS-flat-pretrained   population, generations and seed (compare-flat)
   exp3/seedS.json, .png  experiment 3 on each experiment-2 run at generation 50
   stability/seedS.json, .png   how much of each experiment-2 run's stable-goal count at
-                         generation 50 is the luck of its post-evaluation's 10 trials a set
+                         generation 50 is the luck of its post-evaluation's 10 trials a set;
+                         noise-seedS the same for the motor-noise runs, seedS-motor-noise-on
+                         for the noiseless runs' controllers tried with motor noise
   fig3.png, fig5.png, fig6.png, compare_flat.png and their JSON, summary.json
 
 The order: experiment 1; experiment 2 to 24 then 50 generations (every seed reaching a mark
 before any goes past it); Figures 3, 5 and 6, experiment 3 and the stability; the same with
-motor noise; the three arms; then, with ``--long``, both experiment-2 stages to 200. A study
+motor noise, and the stabilities with and without it; the three arms; then, with ``--long``, both experiment-2 stages to 200. A study
 stopped at any point has whole rows.
 
 The lower level for experiment 2 is the experiment-1 run that turns left and right in its
@@ -133,6 +135,7 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
     _analyses(out, lower, exp2, workers, quiet, grid, max(marks))  # Figures 3, 5, 6 at 50
     for g in marks:
         to(g, noise_cfg, noisy)
+    _noise_analyses(out, exp2, noisy, workers, quiet, max(marks))
     _compare_flat(out, exp2, workers, quiet)  # the three arms at 50
     for g in long_marks:
         to(g, "eight-goal", exp2)
@@ -147,6 +150,10 @@ def _history(run: Path) -> list[dict]:
 
 def read_json(path: Path):
     return json.loads(path.read_text()) if path.exists() else None
+
+
+STABILITY = {"stability": "seed{s}.json", "stability_motor_noise": "noise-seed{s}.json",
+             "stability_noise_on": "seed{s}-motor-noise-on.json"}  # summary key: its files
 
 
 def summarize(out: Path, seeds: int = 5) -> dict:
@@ -220,10 +227,11 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 "changes": [f"{x['original']}->{x['enlarged']}" for x in r["sets"]]}
     if exp3:
         summary["exp3"] = exp3
-    stab = {s: r for s in seed_list
-            if (r := read_json(out / "stability" / f"seed{s}.json")) is not None}
-    if len(stab) == len(seed_list):
-        summary["stability"] = analysis.stability_summary(stab)
+    for key, name in STABILITY.items():
+        stab = {s: r for s in seed_list
+                if (r := read_json(out / "stability" / name.format(s=s))) is not None}
+        if len(stab) == len(seed_list):
+            summary[key] = analysis.stability_summary(stab)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
 
@@ -252,14 +260,17 @@ def format_summary(summary: dict) -> str:
         lines.append(f"experiment 3, seed {s}: " + (r["error"] if "error" in r else
                      f"{r['scales']['2']['retained']} of {r['scales']['2']['of']} stable sets "
                      f"keep their goal at scale 2"))
-    st = summary.get("stability")
-    if st:
+    for key, what in (("stability", ""), ("stability_motor_noise", ", evolved with motor noise"),
+                      ("stability_noise_on", ", evolved without motor noise and tried with it")):
+        if not (st := summary.get(key)):
+            continue
         g = sorted({r["generation"] for r in st["runs"].values()})
-        lines.append(f"stability at generation {', '.join(map(str, g))}: goals held by a set at "
-                     f"the rule's fraction {fmt_range(st['stable_goals_by_estimate'])}; "
-                     f"chance the rule counts >= 6"
-                     f" by seed " + ", ".join(f"{r['chance_at_least_6']:.2f}"
-                                              for r in st["runs"].values())
+        lines.append(f"stability at generation {', '.join(map(str, g))}{what}: goals held by a "
+                     f"set at the rule's fraction {fmt_range(st['stable_goals_by_estimate'])}; "
+                     f"mean count by seed " + ", ".join(f"{r['stable_goals_mean']:.2f}"
+                                                         for r in st["runs"].values())
+                     + "; chance the rule counts >= 6 by seed " + ", ".join(
+                         f"{r['chance_at_least_6']:.2f}" for r in st["runs"].values())
                      + f"; >= 3 such seeds with chance {st['chance_3_or_more_runs_with_6']:.2f}")
     cf = summary.get("compare_flat")
     if cf:
@@ -288,6 +299,22 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
     fig6 = out / "exp3" / f"{best.name}.png"
     if fig6.exists():
         atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
+
+
+def _noise_analyses(out: Path, exp2: list[Path], noisy: list[Path], workers, quiet: bool,
+                    mark: int) -> None:
+    """What motor noise costs, in ``stability/``: every noisy run's controller at ``mark``
+    with its own noise (``noise-seedS``), and every noiseless run's with the motor noise
+    switched on (``seedS-motor-noise-on``), beside the noiseless ones of :func:`_analyses`."""
+    for run in noisy:
+        analyse_once("stability", run / f"best_gen{mark}.json",
+                     out / "stability" / f"noise-{run.name}.png",
+                     out / "stability" / f"noise-{run.name}.json", workers, quiet)
+    for run in exp2:
+        analyse_once("stability", run / f"best_gen{mark}.json",
+                     out / "stability" / f"{run.name}-motor-noise-on.png",
+                     out / "stability" / f"{run.name}-motor-noise-on.json", workers, quiet,
+                     motor_noise=True)
 
 
 def analyse_once(kind: str, source: Path, fig: Path, js: Path, workers, quiet: bool,

@@ -47,6 +47,14 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     assert 0 <= st["chance_3_or_more_runs_with_6"] <= 1e-12  # two seeds cannot make three
     for s in (1, 2):
         assert (out / "stability" / f"seed{s}.png").exists()
+    # what motor noise costs: the noisy runs with their noise, the noiseless ones with it on
+    for key, name, noise in (("stability", "seed{}", False),
+                             ("stability_motor_noise", "noise-seed{}", True),
+                             ("stability_noise_on", "seed{}-motor-noise-on", True)):
+        assert set(summary[key]["runs"]) == {"1", "2"}
+        for s in (1, 2):
+            r = json.loads((out / "stability" / (name.format(s) + ".json")).read_text())
+            assert r["motor_noise"] is noise and r["controller"]["generation"] == 1
     for fig in ("fig3.png", "fig5.png", "compare_flat.png"):
         assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     arms = summary["compare_flat"]
@@ -65,6 +73,8 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     assert any(x.startswith("experiment 2, motor noise, generation 2: found") for x in lines)
     assert any(x.startswith("three arms, stable goals (median): hierarchical") for x in lines)
     assert any(x.startswith("stability at generation 2: ") for x in lines)
+    assert any(x.startswith("stability at generation 2, evolved with motor noise: ")
+               for x in lines)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
 
 

@@ -205,7 +205,10 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                                "stable_goals": post["stable_goals"], "stable": post["stable"]}
             if len(per_seed) == len(seed_list):  # only whole rows
                 rows[str(g)] = {"seeds": per_seed, "seeds_with_6_stable": sum(
-                    r["stable_goals"] >= 6 for r in per_seed.values())}
+                    r["stable_goals"] >= 6 for r in per_seed.values()),
+                    "first_stray_turn": _first_stray_turns(
+                        read_json(out / stage / f"seed{s}" / f"post_eval_gen{g}.json")
+                        for s in seed_list)}
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
@@ -234,6 +237,25 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             summary[key] = analysis.stability_summary(stab)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _first_stray_turns(posts) -> dict:
+    """Where the instability lies: over the unstable sets that reach some goal, the trials
+    whose goal is not their set's most frequent one, counted by the first turn at which their
+    sequence differs from it (``none``: no goal reached)."""
+    counts = {"1": 0, "2": 0, "3": 0, "none": 0}
+    for post in posts:
+        for st in post["sets"]:
+            if st["stable"] or st["most_frequent"] is None:
+                continue
+            for goal in st["goals"]:
+                if goal is None:
+                    counts["none"] += 1
+                elif goal != st["most_frequent"]:
+                    turn = next(i for i, (a, b) in enumerate(zip(goal, st["most_frequent"]))
+                                if a != b)
+                    counts[str(turn + 1)] = counts.get(str(turn + 1), 0) + 1
+    return counts
 
 
 def fmt_range(st: dict) -> str:

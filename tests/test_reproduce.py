@@ -131,3 +131,12 @@ def test_beyond_without_its_study_says_what_to_run(tmp_path):
     r = khepera("beyond", "--study", tmp_path / "none", "--out", tmp_path / "b", check=False)
     assert r.returncode != 0 and len(r.stderr.splitlines()) == 1
     assert "khepera reproduce --long" in r.stderr
+
+
+def test_first_stray_turns_count_where_unstable_sets_leave_their_sequence():
+    from evolve.reproduce import _first_stray_turns
+    sets = [{"stable": False, "most_frequent": "LRL", "goals": ["LRL", "RRL", "LLL", "LRR", None]},
+            {"stable": True, "most_frequent": "RRR", "goals": ["RRR", "LRR"]},  # stable: out
+            {"stable": False, "most_frequent": None, "goals": [None, None]}]  # no goal: out
+    assert _first_stray_turns([{"sets": sets}, {"sets": sets[:1]}]) == \
+        {"1": 2, "2": 2, "3": 2, "none": 2}

@@ -221,7 +221,8 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
     gives this controller, and the chance of at least k stable goals for every k. The chances
     are the estimates themselves (a plug-in), so their own uncertainty is in the intervals, not
     in the distribution."""
-    task = Evaluator(cfg).task
+    evaluator = Evaluator(cfg)
+    task = evaluator.task
     labels, n_sets = list(task.labels), task.n_epochs  # a set: one of the task's epochs
     epochs = np.repeat(np.arange(n_sets), trials)
     res = _sweep(pool, cfg, controller, lower, len(epochs), task.controller_args(epochs), seed,
@@ -232,7 +233,11 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
                        for g in goal])
     chances = counts / trials
     n_rule, rule = cfg.post_eval.trials, cfg.post_eval.stable_fraction
-    n_stable, n_found = rule_draws(chances, n_rule, rule, draws, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    n_stable, n_found = rule_draws(chances, n_rule, rule, draws, rng)
+    # the evaluation's own fitness, drawn the same way (one maze only: the sweep runs there)
+    fitness = fitness_draws(task, goal, task.trials, draws, rng) \
+        if evaluator.variants is None else None
     dist = np.bincount(n_stable, minlength=len(labels) + 1) / draws
     sets = []
     for i in range(n_sets):
@@ -252,7 +257,23 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
             "stable_goals_mean": float(n_stable.mean()),
             "stable_goals_at_least": {str(k): float(dist[k:].sum())
                                       for k in range(len(labels) + 1)},
-            "goals_found_mean": float(n_found.mean())}
+            "goals_found_mean": float(n_found.mean()), "fitness": fitness}
+
+
+def fitness_draws(task, goal: np.ndarray, n_trials: int, draws: int,
+                  rng: np.random.Generator) -> dict:
+    """What evolution sees of this controller: the task's own fitness of ``draws``
+    evaluations, each of ``n_trials`` trials a set drawn (with replacement) from ``goal``
+    (sets, trials: the goal index each trial reached, -1 for none); its mean and spread from
+    one evaluation to the next."""
+    n_sets, n = goal.shape
+    picked = goal[np.arange(n_sets)[None, :, None], rng.integers(n, size=(draws, n_sets, n_trials))]
+    individual = np.repeat(np.arange(draws), n_sets * n_trials)
+    epoch = np.tile(np.repeat(np.arange(n_sets), n_trials), draws)
+    res = {"goal_index": picked.ravel(), "unstable": np.zeros(picked.size, dtype=bool)}
+    fit, _ = task.fitness(individual, epoch, res, draws)
+    return {"trials_per_set": n_trials, "mean": float(fit.mean()), "sd": float(fit.std()),
+            "quantiles": {q: float(np.quantile(fit, float(q))) for q in ("0.05", "0.5", "0.95")}}
 
 
 def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
@@ -406,7 +427,10 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
         summary = (f"{result['stable_goals_by_estimate']} sets' goals stable by the estimate "
                    f"of {trials} trials a set; the post-evaluation's rule "
                    f"({result['rule']['trials']} trials) counts {result['stable_goals_mean']:.2f}"
-                   f" stable goals on average, at least 6 with chance {at_least.get('6', 0):.2f}")
+                   f" stable goals on average, at least 6 with chance {at_least.get('6', 0):.2f}"
+                   + ("" if result["fitness"] is None else
+                      f"; fitness of an evaluation ({result['fitness']['trials_per_set']} trials "
+                      f"a set) {result['fitness']['mean']:.2f} ± {result['fitness']['sd']:.2f}"))
     else:
         post = base / "post_eval.json"
         if generation is not None:  # a past individual: its own post-evaluation

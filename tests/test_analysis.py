@@ -4,7 +4,9 @@ import json
 import numpy as np
 import pytest
 
-from evolve.analysis import rule_draws, topological_order
+from evolve.analysis import fitness_draws, rule_draws, topological_order
+from evolve.config import load_config
+from evolve.evaluate import Evaluator
 from khepera_mj.controller import load_controller
 from cli_helper import TINY_EIGHT_GOAL, khepera
 
@@ -74,6 +76,22 @@ def test_rule_draws_follow_the_binomial():
     assert np.all(s == 1)
 
 
+def test_fitness_draws_are_equation_1_of_resampled_evaluations():
+    task = Evaluator(load_config("eight-goal")).task  # 12 sets, 2 trials each, R = 1
+    goal = np.full((12, 4), -1)
+    goal[0], goal[1] = 0, 1  # sure of goals 0 and 1: 2 trials x R each, every evaluation
+    f = fitness_draws(task, goal, 2, 4000, np.random.default_rng(0))
+    assert f["trials_per_set"] == 2 and f["mean"] == 4.0 and f["sd"] == 0.0
+    # a set that reaches goal 2 in half its trials adds Binomial(2, 0.5): mean 1, sd 0.707;
+    # a second set on the same goal counts only where it does better (the max over sets)
+    goal[2] = [2, 2, -1, -1]
+    f = fitness_draws(task, goal, 2, 40000, np.random.default_rng(0))
+    assert abs(f["mean"] - 5.0) < 0.02 and abs(f["sd"] - 0.5 ** 0.5) < 0.02
+    goal[3] = [2, 2, -1, -1]  # E[max of two Binomial(2, 0.5)] = 1.375
+    f = fitness_draws(task, goal, 2, 40000, np.random.default_rng(0))
+    assert abs(f["mean"] - 5.375) < 0.02 and f["quantiles"]["0.95"] == 6.0
+
+
 def test_stability_on_a_real_run(runs, tmp_path):
     _, e = runs
     js, png = tmp_path / "st.json", tmp_path / "st.png"
@@ -84,6 +102,7 @@ def test_stability_on_a_real_run(runs, tmp_path):
     assert len(res["sets"]) == 12 and res["trials"] == 3
     assert all(sum(s["counts"].values()) == 3 for s in res["sets"])
     assert res["rule"] == {"trials": 10, "stable_fraction": 0.7}
+    assert res["fitness"]["trials_per_set"] == 2 and res["fitness"]["sd"] >= 0
     assert abs(sum(res["stable_goals_distribution"]) - 1) < 1e-9
     at_least = [res["stable_goals_at_least"][str(k)] for k in range(9)]
     assert at_least[0] == 1.0 and all(a >= b for a, b in zip(at_least, at_least[1:]))

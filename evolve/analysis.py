@@ -285,6 +285,7 @@ def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
                     "stable_goals_mean": r["stable_goals_mean"],
                     f"chance_at_least_{stable}": r["stable_goals_at_least"].get(str(stable), 0.0),
                     "post_eval_stable_goals": (r.get("post_eval") or {}).get("stable_goals"),
+                    "fitness_mean": (r.get("fitness") or {}).get("mean"),
                     "generation": r["controller"]["generation"] + 1}
            for k, r in results.items()}
     est = [r["stable_goals_by_estimate"] for r in per.values()]

@@ -291,6 +291,9 @@ def format_summary(summary: dict) -> str:
                      f"set at the rule's fraction {fmt_range(st['stable_goals_by_estimate'])}; "
                      f"mean count by seed " + ", ".join(f"{r['stable_goals_mean']:.2f}"
                                                          for r in st["runs"].values())
+                     + "; fitness of an evaluation by seed " + ", ".join(
+                         "?" if r.get("fitness_mean") is None else f"{r['fitness_mean']:.2f}"
+                         for r in st["runs"].values())
                      + "; chance the rule counts >= 6 by seed " + ", ".join(
                          f"{r['chance_at_least_6']:.2f}" for r in st["runs"].values())
                      + f"; >= 3 such seeds with chance {st['chance_3_or_more_runs_with_6']:.2f}")

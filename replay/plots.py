@@ -461,6 +461,11 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
 
 
 # ---------------------------------------------------------------------- hierarchical vs flat
+ARM_LABELS = {"hierarchical": "hierarchical network",
+              "flat": "flat network, as many mutations per child",
+              "flat-pretrained": "flat network, its lower part from experiment 1"}
+
+
 def plot_compare_flat(summary: dict, path: str | Path) -> Path:
     """Goals found and stable goals per seed, hierarchical vs flat network; every bar labelled
     with its value (a zero bar is a stub at 0)."""
@@ -479,7 +484,7 @@ def plot_compare_flat(summary: dict, path: str | Path) -> Path:
         for k, (net, colour) in enumerate(zip(arms, colours)):
             dx = (k - (len(arms) - 1) / 2) * width
             vals = np.array([r[net][key] for r in rows], dtype=float)
-            bars = ax.bar(x + dx, vals, width, color=colour, label=f"{net} network")
+            bars = ax.bar(x + dx, vals, width, color=colour, label=ARM_LABELS.get(net, net))
             zero = vals == 0
             if zero.any():  # a zero bar stays visible: a stub at 0
                 half = width / 2 - 0.01

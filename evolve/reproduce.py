@@ -18,8 +18,8 @@ carries on where it stopped. Under ``--out DIR`` (default ``runs/reproduce``):
 
 The order: experiment 1; experiment 2 to 24 then 50 generations (every seed reaching a mark
 before any goes past it); Figures 3, 5 and 6, experiment 3 and the stability; the same with
-motor noise, and the stabilities with and without it; the three arms; then, with ``--long``, both experiment-2 stages to 200. A study
-stopped at any point has whole rows.
+motor noise, and the stabilities with and without it; the three arms; then, with ``--long``,
+both experiment-2 stages to 200. A study stopped at any point has whole rows.
 
 The lower level for experiment 2 is the experiment-1 run that turns left and right in its
 post-evaluation with the fewest wall contacts (ties: the higher fitness), as the paper used one

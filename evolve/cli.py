@@ -44,8 +44,8 @@ from evolve.pool import DEFAULT_CONNECT_TIMEOUT_S, PoolError, WorkerError, Worke
     check_memory, make_pool, worker_memory_mb  # noqa: E402
 from evolve.records import RecordsError, RunDatabase, find_runs  # noqa: E402
 from evolve.reproduce import format_summary, reproduce, summarize  # noqa: E402
-from evolve.run import Run, RunError, is_run_folder, load_run, read_run_config, resolve_lower, \
-    run_name  # noqa: E402
+from evolve.run import Run, RunError, checkpoint_generation, is_run_folder, load_run, \
+    read_run_config, resolve_lower, run_name  # noqa: E402
 
 EXP3_STEPS = 2000  # (ours) SPEC §2: experiment 3's trials in the enlarged maze
 
@@ -594,12 +594,13 @@ def _cmd_runs(args) -> int:
     for folder in find_runs(root):
         name = str(folder.relative_to(root)) if folder != root else str(root)
         try:
+            upto = checkpoint_generation(folder)
             db = RunDatabase(folder / "run.sqlite", readonly=True)
             try:
-                s = db.summary()
+                s = db.summary(upto)
             finally:
                 db.close()
-        except (RecordsError, sqlite3.Error) as e:  # one bad folder, not the whole list
+        except (RecordsError, RunError, sqlite3.Error) as e:  # one bad folder, not the list
             table.append((name, "?", "?", "?", "?", f"unreadable ({type(e).__name__})", "?"))
             continue
         table.append((name, s.get("experiment") or "?", str(s.get("seed")),

@@ -249,13 +249,17 @@ class RunDatabase:
                                    f"individuals 0-{n - 1}")
         return int(row[0]), float(row[1]), unpack(row[2], n_bits)
 
-    def summary(self) -> dict:
+    def summary(self, upto: int | None = None) -> dict:
         """What ``khepera runs`` lists: the run row, generations done, the last best fitness
-        and the post-evaluation."""
+        and the post-evaluation; ``upto``: only the generations before it (the checkpoint's:
+        rows past it are a kill's leftovers, which a resume deletes)."""
         run = dict(zip([d[0] for d in self.con.execute("SELECT * FROM run").description],
                        self.con.execute("SELECT * FROM run").fetchone() or ()))
-        done, best = self.con.execute("SELECT count(*), (SELECT best FROM generation ORDER BY "
-                                      "generation DESC LIMIT 1) FROM generation").fetchone()
+        limit = -1 if upto is None else upto
+        done, best = self.con.execute(
+            "SELECT count(*), (SELECT best FROM generation WHERE ?1 < 0 OR generation < ?1 "
+            "ORDER BY generation DESC LIMIT 1) FROM generation WHERE ?1 < 0 OR generation < ?1",
+            (limit,)).fetchone()
         post = self.con.execute("SELECT generation, summary FROM post_eval").fetchone()
         return {**run, "done": int(done), "best": best,
                 "post_generation": None if post is None else post[0],

@@ -52,6 +52,18 @@ class RunError(ValueError):
     """A run folder or its inputs cannot be used; one line."""
 
 
+def checkpoint_generation(folder: Path) -> int:
+    """The generations a run folder's checkpoint holds (0 with none), read without the rest."""
+    path = Path(folder) / CHECKPOINT
+    if not path.exists():
+        return 0
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return int(z["generation"])
+    except Exception as e:
+        raise RunError(f"{path}: unreadable checkpoint ({type(e).__name__})") from None
+
+
 def run_name(cfg: Config) -> str:
     return f"{cfg.experiment.name}-seed{cfg.ga.seed}"
 

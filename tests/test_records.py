@@ -119,6 +119,14 @@ def test_runs_lists_the_run_folders(tmp_path):
     assert done[:4] == ["done", "smoke", "0", "1/1"] and done[-1] == "finished"
     assert "turns left" in lines[1]
     assert cut[:4] == ["more/cut", "smoke", "0", "1/3"] and cut[-1] == "resumable"
+    # killed after generation 1's rows were committed, before its checkpoint was renamed:
+    # the checkpoint holds 1 generation, and so does the listing (the database has 2)
+    r = khepera("evolve", "smoke", "--generations", 3, "--workers", 1, "--quiet", "--out",
+                root / "torn", check=False, env={"KHEPERA_FAULT": "die-in-checkpoint@1"})
+    assert r.returncode != 0
+    torn = next(line for line in khepera("runs", root).stdout.splitlines()
+                if line.startswith("torn"))
+    assert torn.split()[3] == "1/3" and torn.split()[-1] == "resumable"
     assert "finished" in khepera("runs", root / "done").stdout  # a run folder itself
     assert "no run folders" in khepera("runs", root / "not-a-run").stdout
 

@@ -392,6 +392,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                        f"carries {', '.join(controller.sets) or 'no parameter sets'}")
     tag = "" if generation is None else \
         f"-gen{generation}-ind{controller.provenance['individual']}"
+    evolved_noise = cfg.sim.motor_noise
     if motor_noise is not None:
         if name != "stability":
             raise ValueError(f"motor_noise is for stability, not {name}")
@@ -418,6 +419,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
         result = stability(pool, cfg, controller, lower, trials=trials, seed=seed,
                            progress=progress)
         result["motor_noise"] = cfg.sim.motor_noise
+        result["evolved_with_motor_noise"] = evolved_noise
         own = _own_post_eval(base, controller) \
             if generation is None and motor_noise is None else None
         if own is not None:  # what the run's own post-evaluation counted, for comparison

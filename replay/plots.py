@@ -537,16 +537,23 @@ def plot_stability(result: dict, path: str | Path) -> Path:
             lo, hi = r["interval"]
             ax.plot([lo, hi], [yy + 0.3, yy + 0.3], color="black", lw=1)
             ax.plot([r["chance"]], [yy + 0.3], "k|", ms=5)
-    ax.axvline(rule["stable_fraction"], color="black", ls="--", lw=1,
-               label=f"stable: at least {rule['stable_fraction']:.0%} of trials")
+    ax.axvline(rule["stable_fraction"], color="black", ls="--", lw=1)
     ax.set_yticks(y, [f"set {r['set']}" for r in sets])
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
     ax.set_xlabel(f"share of {n} trials reaching each goal (whisker: 95% interval of the "
                   f"most frequent)", fontsize=8.5)
-    ax.set_title(f"each task set's goals: {result['stable_goals_by_estimate']} goals held by a "
-                 f"set at {rule['stable_fraction']:.0%} or more", fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize=8, frameon=False)
+    held = sum(r["stable_by_estimate"] for r in sets)
+    ax.set_title(f"each task set's goals: {result['stable_goals_by_estimate']} distinct goals "
+                 f"held at {rule['stable_fraction']:.0%} or more ({held} sets)", fontsize=10)
+    seen = sorted({lab for r in sets for lab in r["counts"] if lab != "none"})
+    handles = [Patch(color=sequence_colour(lab), label=lab) for lab in seen]
+    if any("none" in r["counts"] for r in sets):
+        handles.append(Patch(color=NO_TURN_COLOUR, label="no goal"))
+    handles.append(Line2D([], [], color="black", ls="--", lw=1,
+                          label=f"stable: at least {rule['stable_fraction']:.0%} of trials"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize=7.5,
+              frameon=False, ncol=min(len(handles), 5))
     dist = np.asarray(result["stable_goals_distribution"])
     k = np.arange(len(dist))
     bars = bx.bar(k, dist, color="tab:blue", width=0.7)
@@ -557,6 +564,10 @@ def plot_stability(result: dict, path: str | Path) -> Path:
         bx.axvline(own["stable_goals"], color="tab:red", lw=1.5,
                    label=f"the run's post-evaluation: {own['stable_goals']}")
         bx.legend(loc="upper left", fontsize=8, frameon=False)
+    elif result.get("evolved_with_motor_noise", result.get("motor_noise")) \
+            != result.get("motor_noise"):
+        bx.text(0.02, 0.97, "no post-evaluation to compare:\nit ran with the run's own noise",
+                transform=bx.transAxes, va="top", fontsize=7.5, color="0.35")
     bx.set_xticks(k)
     bx.set_xlim(-0.6, len(dist) - 0.4)
     bx.set_ylim(0, max(0.1, dist.max() * 1.2))
@@ -567,7 +578,14 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     bx.set_title(f"mean {result['stable_goals_mean']:.2f}; at least 6 with chance {six:.2f}\n"
                  f"({result['draws']:,} draws from the estimated chances)", fontsize=10)
     bx.grid(axis="y", alpha=0.3)
+    c = result.get("controller", {})
+    who = f"{c.get('run', 'controller')}, generation {c.get('generation', -1) + 1}"
     if "motor_noise" in result:
-        fig.suptitle(f"motor noise {'on' if result['motor_noise'] else 'off'}", fontsize=10)
+        noise = f"motor noise {'on' if result['motor_noise'] else 'off'}"
+        evolved = result.get("evolved_with_motor_noise")
+        if evolved is not None and evolved != result["motor_noise"]:
+            noise += f" (evolved with it {'on' if evolved else 'off'})"
+        who += f"; {noise}"
+    fig.suptitle(f"{who}: {n} trials a set", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -122,7 +122,8 @@ def test_stability_on_a_real_run(runs, tmp_path):
     khepera("analyze", "stability", e, "--trials", 2, "--motor-noise", "on", "--workers", 1,
             "--quiet")
     noisy = json.loads((e / "stability-motor-noise-on.json").read_text())
-    assert noisy["motor_noise"] is True and "post_eval" not in noisy
+    assert noisy["motor_noise"] is True and noisy["evolved_with_motor_noise"] is False
+    assert "post_eval" not in noisy
     assert json.loads((e / "stability.json").read_text())["motor_noise"] is False
     assert (e / "stability-motor-noise-on.png").exists()
     r = khepera("analyze", "task-phase", e, "--motor-noise", "on", check=False)

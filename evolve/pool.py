@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import time
 import traceback
 from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -14,6 +15,7 @@ from typing import Callable, Sequence
 
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
+NO_WORKER_S = 60.0  # a local Dask cluster left with no worker this long is given up
 
 
 class PoolError(ValueError):
@@ -191,15 +193,14 @@ class DaskPool(_Closing):
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
-        from distributed import as_completed as dask_completed
         from distributed.scheduler import KilledWorker
         futures = [self.client.submit(fn, *args, pure=False, retries=self.retries)
                    for args in calls]
         try:
-            if progress is not None:
-                for _ in dask_completed(futures):
-                    progress(1)
+            self._wait(futures, progress)
             return self.client.gather(futures)
+        except WorkerLost:
+            raise
         except KilledWorker as e:
             raise WorkerLost(f"Dask workers kept dying on one task ({e}); the run folder is "
                              f"resumable (--resume)") from None
@@ -208,6 +209,33 @@ class DaskPool(_Closing):
                 raise SchedulerLost(f"the Dask scheduler {self.scheduler} was lost mid-"
                                     f"generation; the run folder is resumable (--resume)") from None
             raise WorkerError(e) from e
+
+    def _wait(self, futures, progress: Callable | None) -> None:
+        """Until every future is done, telling ``progress`` of each. A local cluster whose
+        nannies stopped restarting their dying workers (seen under heavy load: no worker left,
+        the tasks queued for ever) is a :class:`WorkerLost` after ``NO_WORKER_S``."""
+        from distributed import wait
+        pending, since = list(futures), None
+        while pending:
+            try:
+                wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                pass
+            done = [f for f in pending if f.done()]
+            if progress is not None:
+                for _ in done:
+                    progress(1)
+            pending = [f for f in pending if not f.done()]
+            if self._cluster is None or not pending:
+                continue
+            if self.client.scheduler_info().get("workers"):
+                since = None
+            elif since is None:
+                since = time.monotonic()
+            elif time.monotonic() - since > NO_WORKER_S:
+                raise WorkerLost(f"the local Dask cluster has had no worker for {NO_WORKER_S:g} "
+                                 f"s: its workers kept dying and were not restarted; the run "
+                                 f"folder is resumable (--resume)")
 
     def close(self) -> None:
         try:

@@ -227,3 +227,23 @@ def test_killing_the_main_process_leaves_no_worker_behind(tmp_path):
     alive = [c for c in children if os.path.exists(f"/proc/{c}")
              and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
     assert not alive, f"workers {alive} outlived the main process"
+
+
+def _sleep_then(x):
+    time.sleep(30)
+    return x
+
+
+def test_a_local_dask_cluster_left_with_no_worker_ends_the_generation(monkeypatch):
+    """Under heavy load the nannies of a local cluster can stop restarting workers that keep
+    dying, leaving tasks queued for ever: a real cluster whose workers are all retired
+    mid-map ends it as a lost worker (resumable), not a hang."""
+    import threading
+    from evolve import pool as pool_mod
+    monkeypatch.setattr(pool_mod, "NO_WORKER_S", 3.0)
+    with pool_mod.DaskPool("local", 1) as pool:
+        threading.Timer(2.0, lambda: pool._cluster.scale(0)).start()
+        t = time.time()
+        with pytest.raises(pool_mod.WorkerLost, match="no worker for 3 s"):
+            pool.map(_sleep_then, [(1,), (2,)])
+        assert time.time() - t < 25

@@ -255,11 +255,10 @@ class RunDatabase:
         rows past it are a kill's leftovers, which a resume deletes)."""
         run = dict(zip([d[0] for d in self.con.execute("SELECT * FROM run").description],
                        self.con.execute("SELECT * FROM run").fetchone() or ()))
-        limit = -1 if upto is None else upto
         done, best = self.con.execute(
-            "SELECT count(*), (SELECT best FROM generation WHERE ?1 < 0 OR generation < ?1 "
-            "ORDER BY generation DESC LIMIT 1) FROM generation WHERE ?1 < 0 OR generation < ?1",
-            (limit,)).fetchone()
+            "SELECT count(*), (SELECT best FROM generation WHERE generation < ?1 ORDER BY "
+            "generation DESC LIMIT 1) FROM generation WHERE generation < ?1",
+            (2 ** 62 if upto is None else upto,)).fetchone()
         post = self.con.execute("SELECT generation, summary FROM post_eval").fetchone()
         return {**run, "done": int(done), "best": best,
                 "post_generation": None if post is None else post[0],

@@ -192,12 +192,13 @@ def summarize(out: Path, seeds: int = 5) -> dict:
         marks = sorted(int(p.stem.removeprefix("post_eval_gen"))
                        for p in (out / stage / "seed1").glob("post_eval_gen*.json"))
         for g in marks:
-            per_seed = {}
+            per_seed, posts = {}, []
             for s in seed_list:
                 run = out / stage / f"seed{s}"
                 post, hist = read_json(run / f"post_eval_gen{g}.json"), _history(run)
                 if post is None or len(hist) < g:
                     continue
+                posts.append(post)
                 h = hist[g - 1]
                 per_seed[s] = {"best_goals_found": int(float(h["best_goals_found"])),
                                "best_goals_every_trial": int(float(h["best_goals_every_trial"])),
@@ -206,9 +207,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             if len(per_seed) == len(seed_list):  # only whole rows
                 rows[str(g)] = {"seeds": per_seed, "seeds_with_6_stable": sum(
                     r["stable_goals"] >= 6 for r in per_seed.values()),
-                    "first_stray_turn": _first_stray_turns(
-                        read_json(out / stage / f"seed{s}" / f"post_eval_gen{g}.json")
-                        for s in seed_list)}
+                    "first_stray_turn": _first_stray_turns(posts)}
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])

@@ -559,13 +559,14 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     bars = bx.bar(k, dist, color="tab:blue", width=0.7)
     bx.bar_label(bars, labels=[f"{v:.2f}" if v >= 0.005 else "" for v in dist], fontsize=7,
                  padding=1)
+    evolved = result.get("evolved_with_motor_noise")  # None: a record from before it
+    other_noise = evolved is not None and evolved != result.get("motor_noise")
     own = result.get("post_eval")
     if own is not None:
         bx.axvline(own["stable_goals"], color="tab:red", lw=1.5,
                    label=f"the run's post-evaluation: {own['stable_goals']}")
         bx.legend(loc="upper left", fontsize=8, frameon=False)
-    elif result.get("evolved_with_motor_noise", result.get("motor_noise")) \
-            != result.get("motor_noise"):
+    elif other_noise:
         bx.text(0.02, 0.97, "no post-evaluation to compare:\nit ran with the run's own noise",
                 transform=bx.transAxes, va="top", fontsize=7.5, color="0.35")
     bx.set_xticks(k)
@@ -582,8 +583,7 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     who = f"{c.get('run', 'controller')}, generation {c.get('generation', -1) + 1}"
     if "motor_noise" in result:
         noise = f"motor noise {'on' if result['motor_noise'] else 'off'}"
-        evolved = result.get("evolved_with_motor_noise")
-        if evolved is not None and evolved != result["motor_noise"]:
+        if other_noise:
             noise += f" (evolved with it {'on' if evolved else 'off'})"
         who += f"; {noise}"
     fig.suptitle(f"{who}: {n} trials a set", fontsize=10)

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import copy
 import statistics
 import sys
 import time
@@ -322,7 +321,7 @@ def main():
     if args.speed:
         times = speed([c for c in cands if c.name not in skip["speed"]], args.drive, args.reps)
         base = statistics.median(times["before"])
-        print(f"| candidate | µs per 8 ms of physics, min / median / max | speed-up (median) |")
+        print("| candidate | µs per 8 ms of physics, min / median / max | speed-up (median) |")
         print("|---|---:|---:|")
         for name, t in times.items():
             print(f"| {name} | {min(t):.2f} / {statistics.median(t):.2f} / {max(t):.2f} | "

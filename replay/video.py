@@ -3,11 +3,7 @@
 Public API (positions in metres, angles in degrees as in ``mujoco.MjvCamera``, sizes in pixels)::
 
     RenderError(RuntimeError)     no working OpenGL back end (see MUJOCO_GL below)
-    TopView                       the top camera fitted to a maze: .project(), .metres_per_pixel()
-    fit_top_view(model, aspect, *, robot_body="robot/khepera", margin=0.03, qpos=None,
-                 bottom_fraction=0.0, top_fraction=0.0) -> TopView
     frame_rate(control_dt=0.032, every=1) -> Fraction     125/4 for 32 ms
-    panel_height(height) -> int   the neuron panel's height under a maze view ``height`` tall
     FrameRenderer(model, width=640, height=480, *, camera="top", shadows=False, trail=True,
                   samples=0, robot_body="robot/khepera", follow_distance_m=0.5,
                   follow_elevation_deg=-60.0, follow_tau_frames=8.0, trail_width_px=None,
@@ -37,8 +33,9 @@ seconds: the video plays in simulated time. ``control_dt`` is the annotations'
 Cameras: ``"top"`` looks straight down on the maze from a height at which the static geometry
 (walls, goal markers: every non-plane geom outside the robot's subtree), wall tops included,
 fills the frame's width or height with a small margin, whatever the maze's scale or depth
-(:func:`fit_top_view`). The floor is enlarged in the renderer's private copy of the model so
-that it fills the whole frame (no black bars), its checker tiles keeping their size.
+(:func:`replay.scene.fit_top_view`). The floor is enlarged in the renderer's private copy of
+the model so that it fills the whole frame (no black bars), its checker tiles keeping their
+size.
 ``"follow"`` is a free camera looking at the robot (the root body ``robot_body``) from
 ``follow_distance_m`` away, ``follow_elevation_deg`` below the horizon, from behind the robot:
 its azimuth eases towards the robot's yaw with a time constant of ``follow_tau_frames`` rendered
@@ -50,11 +47,12 @@ What a frame shows besides the scene:
 * the **trail**: the robot's path since construction or ``reset`` in blue, ``trail_width_px``
   wide (None: 15% of the robot's width in pixels, 2 to 6 px, so it scales with the maze), on
   the floor and the goal markers, under the robot, its rays, the overlay and the walls. On the
-  top camera it is painted into the image (:class:`RasterTrail`: the camera does not move, so a
-  point of the floor is always the same pixel); on the follow camera it is line segments in the
-  scene (:class:`Trail`: a point is kept ``trail_spacing_px`` from the last one, segments stay
-  in the scene's geom buffer from frame to frame; past ``max_trail_points`` points every 2**k-th
-  is drawn, k fixed until the count doubles, so the trail does not flicker);
+  top camera it is painted into the image (:class:`replay.raster.RasterTrail`: the camera does
+  not move, so a point of the floor is always the same pixel); on the follow camera it is line
+  segments in the scene (:class:`replay.scene.Trail`: a point is kept ``trail_spacing_px``
+  from the last one, segments stay in the scene's geom buffer from frame to frame; past
+  ``max_trail_points`` points every 2**k-th is drawn, k fixed until the count doubles, so the
+  trail does not flicker);
 * the **IR rays** (``rays``): from each rangefinder's site along its beam to what it hits, or to
   the sensor's range (the annotations' ``ir_range_m``) from the body's rim when it hits nothing
   nearer, coloured by the reading from
@@ -67,12 +65,12 @@ What a frame shows besides the scene:
   or task set), the turns so far, then the goal and wall contacts once there are any, in
   MuJoCo's font on its translucent box, in the corner of the view (or the middle of its top or
   bottom edge) that covers the least of the maze and of the path (``trajectory``, (T, nq));
-* the **neuron panel** (``panel``): a strip :func:`panel_height` tall under the maze view (the
-  frame is ``height`` + that tall) with one MuJoCo figure per neuron group of the annotations
-  (control and task neurons, as the paper's Fig. 4, or control and motor neurons for a T-maze
-  controller) against time over the whole trial (``steps``), traced up to the frame's step, the
-  junctions passed as grey vertical lines. MuJoCo draws the figures' axes once; the traces are
-  painted in numpy (:class:`PanelPainter`).
+* the **neuron panel** (``panel``): a strip :func:`replay.panel.panel_height` tall under the
+  maze view (the frame is ``height`` + that tall) with one MuJoCo figure per neuron group of the
+  annotations (control and task neurons, as the paper's Fig. 4, or control and motor neurons
+  for a T-maze controller) against time over the whole trial (``steps``), traced up to the
+  frame's step, the junctions passed as grey vertical lines. MuJoCo draws the figures' axes
+  once; the traces are painted in numpy (:class:`replay.raster.PanelPainter`).
 
 Speed (the top camera without shadows, ``fast``): the empty scene (the robot moved out of sight)
 is drawn once; a frame copies it and draws the scene again only in a tile around the robot, its
@@ -98,14 +96,12 @@ exception the temporary file is removed. H.264 in yuv420p needs even widths and 
 """
 from __future__ import annotations
 
-import copy
 import math
 import os
 import queue
 import tempfile
 import threading
 import warnings
-from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 from typing import Iterable
@@ -114,23 +110,18 @@ import mujoco
 import numpy as np
 
 from khepera_mj.files import publish
-from replay.annotate import CONTROL_DT_S, IR_RANGE_M_DEFAULT, Annotations
+from replay.annotate import CONTROL_DT_S, Annotations
+from replay.panel import NeuronPanel, panel_height
+from replay.raster import PanelPainter, RasterTrail
+from replay.scene import (TRAIL_RGBA, TRAIL_Z_M, RobotMarks, Trail, fit_top_view, geom_boxes,
+                          render_model, robot_body_id, static_geoms, subtree)
 
-__all__ = ["RenderError", "TopView", "fit_top_view", "FrameRenderer", "NeuronPanel",
-           "VideoWriter", "write_video", "render_trajectory", "frame_rate"]
+__all__ = ["RenderError", "FrameRenderer", "VideoWriter", "write_video", "render_trajectory",
+           "frame_rate"]
 
 CAMERAS = ("top", "follow")
-TRAIL_RGBA = np.array([0.1, 0.3, 1.0, 1.0], dtype=np.float32)  # saturated blue: floor is grey
-TRAIL_Z_M = 0.003  # above the floor and the goal markers (1 mm), below the robot's shell
-ROBOT_RGBA = np.array([0.2, 0.55, 0.25, 1.0], dtype=np.float32)  # the shell's green
-HEADING_RGBA = np.array([0.08, 0.08, 0.1, 1.0], dtype=np.float32)
-RAY_RGBA_FAR = np.array([0.0, 0.72, 0.8, 1.0], dtype=np.float32)  # reading 0
-RAY_RGBA_NEAR = np.array([1.0, 0.05, 0.45, 1.0], dtype=np.float32)  # reading 1
-PANEL_FRACTION = 0.4  # the neuron panel's height, as a fraction of the maze view's
 MAX_SIZE = 8192
 _GL_PACKAGES = "libegl1 libgl1-mesa-dri libosmesa6"
-_LINE = mujoco.mjtGeom.mjGEOM_LINE
-_ZERO3, _EYE9 = np.zeros(3), np.eye(3).ravel()
 
 
 class RenderError(RuntimeError):
@@ -160,555 +151,10 @@ def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def panel_height(height: int) -> int:
-    """The neuron panel's height (even) under a maze view ``height`` pixels tall."""
-    return 2 * max(int(round(height * PANEL_FRACTION / 2)), 40)
-
-
 def frame_rate(control_dt: float = CONTROL_DT_S, every: int = 1) -> Fraction:
     """Frames per second, exactly, of one frame per ``every`` control steps of ``control_dt``
     seconds (125/4 for 32 ms): the decimal ``control_dt`` as written, not its binary float."""
     return 1 / (Fraction(repr(float(control_dt))).limit_denominator(10**9) * int(every))
-
-
-# ---------------------------------------------------------------------- the model's geometry
-def _subtree(model: mujoco.MjModel, body: int) -> np.ndarray:
-    inside = np.zeros(model.nbody, bool)
-    inside[body] = True
-    for b in range(body + 1, model.nbody):  # parents come before their children
-        inside[b] = inside[model.body_parentid[b]]
-    return inside
-
-
-def _robot_body(model: mujoco.MjModel, name: str) -> int:
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-    if body < 0:
-        raise ValueError(f"robot_body={name!r} is not a body of the model")
-    return body
-
-
-def _geom_boxes(model, data, geoms) -> np.ndarray:
-    """World-frame corners (n, 8, 3) of the geoms' local bounding boxes."""
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    aabb = model.geom_aabb[geoms]  # centre (3), half sizes (3), in the geom's frame
-    local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]
-    mats = data.geom_xmat[geoms].reshape(-1, 3, 3)
-    return data.geom_xpos[geoms][:, None, :] + np.einsum("nij,nkj->nki", mats, local)
-
-
-def _static_geoms(model: mujoco.MjModel, robot: int) -> np.ndarray:
-    inside = _subtree(model, robot)
-    keep = [g for g in range(model.ngeom) if not inside[model.geom_bodyid[g]]
-            and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
-    return np.array(keep, dtype=int)
-
-
-@dataclass(frozen=True)
-class TopView:
-    """A free camera looking straight down (image x = world +x, image up = world +y) at
-    ``lookat`` from ``distance`` above it, with the model's free-camera field of view."""
-
-    lookat: tuple[float, float, float]
-    distance: float
-    fovy_deg: float
-    bounds: tuple[float, float, float, float]  # the static geometry's (xmin, ymin, xmax, ymax)
-    azimuth: float = 90.0
-    elevation: float = -90.0
-
-    def apply(self, cam: mujoco.MjvCamera) -> mujoco.MjvCamera:
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = self.lookat
-        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
-        return cam
-
-    def metres_per_pixel(self, height_px: int, z: float = 0.0) -> float:
-        """World metres per image pixel at height ``z`` in an image ``height_px`` tall."""
-        depth = self.distance - (z - self.lookat[2])
-        return 2.0 * depth * math.tan(math.radians(self.fovy_deg) / 2) / height_px
-
-    def project(self, xyz, width: int, height: int) -> np.ndarray:
-        """Pixel coordinates (column, row; row 0 at the top, (0.5, 0.5) the first pixel's
-        centre) of world points (n, 3) in an image ``width`` x ``height``."""
-        p = np.atleast_2d(np.asarray(xyz, dtype=float))
-        f = (height / 2) / math.tan(math.radians(self.fovy_deg) / 2)
-        depth = self.distance - (p[:, 2] - self.lookat[2])
-        u = width / 2 + f * (p[:, 0] - self.lookat[0]) / depth
-        v = height / 2 - f * (p[:, 1] - self.lookat[1]) / depth
-        return np.stack([u, v], axis=1)
-
-
-def fit_top_view(model: mujoco.MjModel, aspect: float, *, robot_body: str = "robot/khepera",
-                 margin: float = 0.03, qpos=None, bottom_fraction: float = 0.0,
-                 top_fraction: float = 0.0) -> TopView:
-    """The top camera for an image of ``aspect`` = width / height: centred on the static
-    geometry (and the robot at ``qpos``, the model's ``qpos0`` by default), from just high
-    enough that it fits, wall tops included, with ``margin`` of the larger extent to spare,
-    in the image less its bottom ``bottom_fraction`` and top ``top_fraction`` (bands kept for
-    what is drawn over the view: a panel, texts)."""
-    if not (0.0 <= bottom_fraction and 0.0 <= top_fraction
-            and bottom_fraction + top_fraction < 0.9):
-        raise ValueError(f"bottom_fraction={bottom_fraction}, top_fraction={top_fraction}: "
-                         f"must be >= 0 and leave a tenth of the image")
-    robot = _robot_body(model, robot_body)
-    data = mujoco.MjData(model)
-    if qpos is not None:
-        data.qpos[:] = qpos
-    mujoco.mj_kinematics(model, data)
-    geoms = _static_geoms(model, robot)
-    rx, ry = data.xpos[robot, :2]
-    pts = [np.array([[rx - 0.05, ry - 0.05, 0.0], [rx + 0.05, ry + 0.05, 0.0]])]
-    if len(geoms):
-        pts.append(_geom_boxes(model, data, geoms).reshape(-1, 3))
-    pts = np.vstack(pts)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = margin * max(hi[0] - lo[0], hi[1] - lo[1])
-    half_w, half_h = (hi[0] - lo[0]) / 2 + pad, (hi[1] - lo[1]) / 2 + pad
-    fovy = float(model.vis.global_.fovy)
-    t = math.tan(math.radians(fovy) / 2)
-    top = max(float(hi[2]), 0.0)
-    free = 1.0 - bottom_fraction - top_fraction
-    distance = top + max(half_h / free, half_w / aspect) / t
-    # the free band's middle is (bottom - top) / 2 of the image's height above its middle
-    shift = (bottom_fraction - top_fraction) * distance * t
-    centre = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2 - shift, 0.0)
-    return TopView(centre, distance, fovy, (float(lo[0]), float(lo[1]), float(hi[0]),
-                                            float(hi[1])))
-
-
-def _render_model(model: mujoco.MjModel, width: int, height: int, samples: int | None,
-                  cover: tuple[float, float, float, float]) -> mujoco.MjModel:
-    """A copy of ``model`` for drawing: off-screen buffer of the frame's size, and every plane
-    of the world body enlarged to cover the rectangle ``cover`` (xmin, ymin, xmax, ymax) and
-    drawn as one quad, its texture repeated in proportion (the tiles keep their size)."""
-    m = copy.deepcopy(model)
-    m.vis.global_.offwidth, m.vis.global_.offheight = int(width), int(height)
-    if samples is not None:
-        m.vis.quality.offsamples = int(samples)
-    x0, y0, x1, y1 = cover
-    for g in range(m.ngeom):
-        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or m.geom_bodyid[g] != 0:
-            continue
-        px, py = m.geom_pos[g, :2]
-        old = m.geom_size[g, :2].copy()
-        if old[0] <= 0 or old[1] <= 0:  # an infinite plane: leave it
-            continue
-        need = np.array([max(abs(x0 - px), abs(x1 - px)), max(abs(y0 - py), abs(y1 - py))])
-        new = np.maximum(old, need)
-        m.geom_size[g, :2] = new
-        m.geom_size[g, 2] = float(new.max())  # grid spacing for rendering: one quad
-        mat = m.geom_matid[g]
-        if mat >= 0 and not m.mat_texuniform[mat]:
-            m.mat_texrepeat[mat] = m.mat_texrepeat[mat] * (new / old)
-    return m
-
-
-# ---------------------------------------------------------------------- drawing into a scene
-def _segment(g, kind, width, a, b, rgba) -> None:
-    mujoco.mjv_initGeom(g, kind, _ZERO3, _ZERO3, _EYE9, rgba)
-    mujoco.mjv_connector(g, kind, width, a, b)
-
-
-class Trail:
-    """The robot's path as line segments in a scene's geom buffer, kept between frames."""
-
-    def __init__(self, width_px: float = 3.0, spacing_m: float = 0.0, max_points: int = 1000,
-                 rgba=TRAIL_RGBA, z: float = TRAIL_Z_M):
-        if max_points < 2:
-            raise ValueError(f"max_trail_points={max_points}: need at least 2")
-        self.width_px, self.spacing_m, self.max_points = float(width_px), float(spacing_m), \
-            int(max_points)
-        self.rgba, self.z = np.asarray(rgba, dtype=np.float32), float(z)
-        self.reset()
-
-    def reset(self) -> None:
-        self.points: list[np.ndarray] = []  # the points kept
-        self.current: np.ndarray | None = None
-        self._base, self._stride, self._drawn = -1, 1, 0
-
-    def add(self, x: float, y: float) -> None:
-        p = np.array([x, y, self.z])
-        self.current = p
-        if not self.points:
-            self.points.append(p)
-            return
-        last = self.points[-1]
-        d = math.hypot(p[0] - last[0], p[1] - last[1])
-        if d > 0 and d >= self.spacing_m:
-            self.points.append(p)
-
-    def invalidate(self) -> None:
-        """The scene's buffer was written by someone else: draw everything again."""
-        self._base = -1
-
-    def draw(self, scn: mujoco.MjvScene, reserve: int = 0) -> None:
-        """Append the trail's segments at ``scn.ngeom``, leaving ``reserve`` geoms free."""
-        pts, base = self.points, scn.ngeom
-        if self.current is None:
-            return
-        limit = min(self.max_points, scn.maxgeom - base - reserve)  # segments
-        if limit < 1:
-            return
-        n = len(pts)
-        stride = 1
-        while (n - 1) // stride + 1 > limit:  # the kept points drawn, plus the current one
-            stride *= 2
-        if stride != self._stride or base != self._base:
-            self._base, self._stride, self._drawn = base, stride, 0
-        fixed = (n - 1) // stride  # segments between points already kept
-        geoms, w, rgba = scn.geoms, self.width_px, self.rgba
-        for k in range(self._drawn, fixed):
-            _segment(geoms[base + k], _LINE, w, pts[k * stride], pts[(k + 1) * stride], rgba)
-        self._drawn = fixed
-        last = pts[fixed * stride]
-        count = fixed
-        if count < limit and (self.current[0] != last[0] or self.current[1] != last[1]):
-            _segment(geoms[base + count], _LINE, w, last, self.current, rgba)
-            count += 1
-        scn.ngeom = base + count
-
-
-class RasterTrail:
-    """The robot's path painted into the rendered image (the top camera: fixed, so a world
-    point is always the same pixel): a mask of the pixels the path covers, grown as points
-    come, and painted over the floor and the flat geoms (goal markers) wherever the frame
-    shows them as the empty scene does, i.e. under the robot, its rays, the overlay and the
-    walls. One mask update and one indexed write a frame, against a draw call per segment
-    (about 8 us each under llvmpipe: 700 segments cost more than the rest of the frame)."""
-
-    def __init__(self, view: TopView, width: int, height: int, row0: int, width_px: float,
-                 background: np.ndarray, paintable: np.ndarray, rgb, z: float = TRAIL_Z_M):
-        self.view, self.width, self.height, self.row0 = view, int(width), int(height), int(row0)
-        self.z = float(z)
-        self._disc = _disc(float(width_px) / 2)
-        self._step_px = max(float(width_px) / 2, 0.5)
-        self._bg = background.reshape(-1, 3)  # the empty scene, GL rows (bottom up)
-        self._paintable = paintable.reshape(-1)
-        self.rgb = np.asarray(rgb, dtype=np.uint8)
-        self.reset()
-
-    def reset(self) -> None:
-        self._mask = np.zeros(self._paintable.shape, dtype=bool)
-        self._idx = np.zeros(0, dtype=np.int64)
-        self._last: np.ndarray | None = None
-        self.points = 0
-
-    def add(self, x: float, y: float) -> None:
-        (u, v), = self.view.project([[x, y, self.z]], self.width, self.height)
-        p = np.array([u, v])
-        if self._last is not None and np.array_equal(p, self._last):
-            return
-        pts = p[None] if self._last is None else np.stack([self._last, p])
-        self._last = p
-        self.points += 1
-        pix = _stamp(pts, self._disc, self._step_px)
-        ok = (pix[:, 0] >= 0) & (pix[:, 0] < self.width) & (pix[:, 1] >= 0) \
-            & (pix[:, 1] < self.height)
-        pix = pix[ok]
-        flat = (self.row0 + self.height - 1 - pix[:, 1]) * self.width + pix[:, 0]
-        flat = np.unique(flat)
-        flat = flat[~self._mask[flat] & self._paintable[flat]]
-        if len(flat):
-            self._mask[flat] = True
-            self._idx = np.concatenate([self._idx, flat])
-
-    def paint(self, buf: np.ndarray) -> None:
-        """Paint the trail into ``buf`` (the frame as read back: GL rows, bottom up)."""
-        if not len(self._idx):
-            return
-        flat = buf.reshape(-1, 3)
-        idx = self._idx
-        same = (flat[idx] == self._bg[idx]).all(axis=1)
-        flat[idx[same]] = self.rgb
-
-
-class RobotMarks:
-    """The IR rays, the heading arrow and (when the robot is drawn too small) a disc, appended
-    to a scene for one robot pose in ``data``."""
-
-    GEOMS = 16  # at most this many geoms per call
-
-    def __init__(self, model: mujoco.MjModel, robot_body: str = "robot/khepera", *,
-                 rays: bool = True, ray_width_px: float = 2.0, disc_radius_m: float = 0.0,
-                 ir_range_m: float = IR_RANGE_M_DEFAULT):
-        self.model = model
-        self.body = _robot_body(model, robot_body)
-        inside = _subtree(model, self.body)
-        self.rays, self.ray_width_px, self.ir_range_m = bool(rays), float(ray_width_px), \
-            float(ir_range_m)
-        rf = mujoco.mjtSensor.mjSENS_RANGEFINDER
-        self.sensors = [(int(model.sensor_objid[s]), int(model.sensor_adr[s]))
-                        for s in range(model.nsensor)
-                        if model.sensor_type[s] == rf
-                        and model.sensor_objtype[s] == mujoco.mjtObj.mjOBJ_SITE
-                        and inside[model.site_bodyid[model.sensor_objid[s]]]][:self.GEOMS - 3]
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        shown = mujoco.MjvOption().geomgroup  # the groups drawn by default (not collision's)
-        geoms = [g for g in range(model.ngeom) if inside[model.geom_bodyid[g]]
-                 and shown[min(max(int(model.geom_group[g]), 0), len(shown) - 1)]]
-        if geoms:
-            corners = _geom_boxes(model, data, np.array(geoms))
-            self.top_m = float(corners[..., 2].max() - data.xpos[self.body, 2])
-            round_types = {int(t) for t in (mujoco.mjtGeom.mjGEOM_SPHERE,
-                                            mujoco.mjtGeom.mjGEOM_CAPSULE,
-                                            mujoco.mjtGeom.mjGEOM_CYLINDER,
-                                            mujoco.mjtGeom.mjGEOM_ELLIPSOID)}
-            reach = []
-            for i, g in enumerate(geoms):  # round shapes by their radius, others by corners
-                off = data.geom_xpos[g, :2] - data.xpos[self.body, :2]
-                if int(model.geom_type[g]) in round_types:
-                    reach.append(math.hypot(*off) + model.geom_size[g, 0])
-                else:
-                    rel = corners[i] - data.xpos[self.body]
-                    reach.append(float(np.hypot(rel[:, 0], rel[:, 1]).max()))
-            self.radius_m = float(max(reach))
-        else:
-            self.radius_m, self.top_m = 0.035, 0.03
-        self.disc_radius_m = float(disc_radius_m)
-        # where each beam leaves the body: sites may sit inside it, readings count from the rim
-        body_mat = data.xmat[self.body].reshape(3, 3)
-        self.insets = []
-        for site, _ in self.sensors:
-            p = body_mat.T @ (data.site_xpos[site] - data.xpos[self.body])
-            d = body_mat.T @ data.site_xmat[site].reshape(3, 3)[:, 2]
-            pd, pp = float(p[:2] @ d[:2]), float(p[:2] @ p[:2])
-            dd = float(d[:2] @ d[:2])
-            disc = pd * pd - dd * (pp - self.radius_m ** 2)
-            t = (-pd + math.sqrt(disc)) / dd if dd > 1e-12 and disc >= 0 and \
-                pp < self.radius_m ** 2 else 0.0
-            self.insets.append(max(t, 0.0))
-
-    def ray_rgba(self, reading: float) -> np.ndarray:
-        r = min(max(float(reading), 0.0), 1.0)
-        return (1 - r) * RAY_RGBA_FAR + r * RAY_RGBA_NEAR
-
-    def draw(self, scn: mujoco.MjvScene, data: mujoco.MjData, readings=None) -> None:
-        if scn.maxgeom - scn.ngeom < self.GEOMS:
-            return
-        geoms = scn.geoms
-        n = scn.ngeom
-        if self.rays:
-            for i, (site, adr) in enumerate(self.sensors):
-                inset = self.insets[i]
-                dist = float(data.sensordata[adr])  # from the site; <= 0: nothing hit
-                hit = 0.0 < dist < inset + self.ir_range_m
-                length = max(dist - inset, 0.0) if hit else self.ir_range_m  # from the rim
-                if readings is not None and i < len(readings):
-                    reading = readings[i]
-                else:
-                    reading = 1.0 - length / self.ir_range_m if hit else 0.0
-                beam = data.site_xmat[site].reshape(3, 3)[:, 2]
-                a = data.site_xpos[site] + inset * beam
-                b = a + length * beam
-                _segment(geoms[n], _LINE, self.ray_width_px, a, b, self.ray_rgba(reading))
-                n += 1
-        pos, mat = data.xpos[self.body], data.xmat[self.body]
-        heading = np.array([mat[0], mat[3], 0.0])
-        heading /= max(np.linalg.norm(heading), 1e-12)
-        z = pos[2] + self.top_m
-        r = max(self.radius_m, self.disc_radius_m)
-        if self.disc_radius_m > self.radius_m:
-            g = geoms[n]
-            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER,  # size: radius, half height
-                                np.array([r, 0.0005, 0.0]), np.array([pos[0], pos[1], z + 0.001]),
-                                _EYE9, ROBOT_RGBA)
-            n += 1
-        centre = np.array([pos[0], pos[1], z + 0.003])
-        # from just behind the centre to near the rim; MuJoCo draws an arrow over half the
-        # length of its connector
-        tail = centre - 0.1 * r * heading
-        _segment(geoms[n], mujoco.mjtGeom.mjGEOM_ARROW, 0.16 * r, tail,
-                 tail + 2 * 1.0 * r * heading, HEADING_RGBA)
-        n += 1
-        scn.ngeom = n
-
-
-# ---------------------------------------------------------------------- the neuron panel
-_LINE_RGB = {"control": ((0.95, 0.35, 0.25), (0.3, 0.65, 1.0)),
-             "task": ((1.0, 0.75, 0.15), (0.75, 0.45, 1.0)),
-             "motor": ((0.35, 0.9, 0.45), (0.95, 0.55, 0.85))}
-_OTHER_RGB = ((0.95, 0.95, 0.95), (0.6, 0.9, 0.9), (0.9, 0.9, 0.5), (0.9, 0.6, 0.4))
-
-
-class NeuronPanel:
-    """One MuJoCo figure per neuron group of the annotations, activity against time over the
-    whole trial (``steps`` control steps), drawn up to a step by :meth:`update`."""
-
-    def __init__(self, annotations: Annotations, steps: int | None = None,
-                 max_points: int = mujoco.mjMAXLINEPNT - 1):
-        groups = annotations.panel_groups()
-        if not groups:
-            raise ValueError("the neuron panel needs annotations with neuron activities")
-        dt = annotations.control_dt
-        steps = max(len(a) for _, a in groups) if steps is None else max(int(steps), 1)
-        self.steps = steps
-        self.control_dt = dt
-        self.figures: list[mujoco.MjvFigure] = []
-        self._lines: list[tuple[mujoco.MjvFigure, int, np.ndarray]] = []
-        self.activity: dict[tuple[int, int], np.ndarray] = {}  # (id(figure), line) -> (T,)
-        junctions = [s for s, k, _ in annotations.events if k == "junction"]
-        self._junctions: list[tuple[mujoco.MjvFigure, int, int]] = []
-        for name, a in groups:
-            fig = mujoco.MjvFigure()
-            mujoco.mjv_defaultFigure(fig)
-            fig.title = f"{name} neurons"
-            fig.xlabel = ""
-            fig.flg_extend = 0
-            fig.flg_legend = 1
-            fig.flg_ticklabel[:] = [1, 1]
-            fig.gridsize[:] = [5, 2]
-            fig.xformat, fig.yformat = "%.0f s", "%.0f"
-            fig.range[0] = [0.0, steps * dt]
-            fig.range[1] = [0.0, 1.0]
-            fig.linewidth = 2.0
-            fig.figurergba[:] = [0.07, 0.07, 0.09, 1.0]
-            fig.panergba[:] = [0.12, 0.12, 0.15, 1.0]
-            fig.legendrgba[:] = [0.0, 0.0, 0.0, 0.5]
-            stride = max(math.ceil(len(a) / min(max_points, mujoco.mjMAXLINEPNT - 1)), 1)
-            idx = np.arange(0, len(a), stride)
-            colours = _LINE_RGB.get(name, _OTHER_RGB)
-            k = min(a.shape[1], mujoco.mjMAXLINE - len(junctions))
-            for j in range(k):
-                fig.linedata[j, 0:2 * len(idx):2] = idx * dt
-                fig.linedata[j, 1:2 * len(idx):2] = a[idx, j]
-                fig.linergb[j] = colours[j % len(colours)]
-                fig.linename[j] = f"{name[0]}{j + 1}"
-                fig.linepnt[j] = 0
-                self._lines.append((fig, j, idx))
-                self.activity[(id(fig), j)] = a[:, j]
-            for i, s in enumerate(junctions[:mujoco.mjMAXLINE - k]):
-                line = k + i
-                fig.linedata[line, :4] = [s * dt, 0.0, s * dt, 1.0]
-                fig.linergb[line] = (0.55, 0.55, 0.55)
-                fig.linename[line] = ""
-                fig.linepnt[line] = 0
-                self._junctions.append((fig, line, s))
-            self.figures.append(fig)
-        self.update(0)
-
-    def update(self, step: int) -> None:
-        for fig, j, idx in self._lines:
-            fig.linepnt[j] = int(np.searchsorted(idx, step, side="right"))
-        for fig, line, s in self._junctions:
-            fig.linepnt[line] = 2 if s <= step else 0
-
-    def rects(self, left: int, bottom: int, width: int, height: int) -> list[mujoco.MjrRect]:
-        """The figures' viewports side by side in the given rectangle (GL coordinates)."""
-        n = len(self.figures)
-        xs = [left + (width * i) // n for i in range(n + 1)]
-        return [mujoco.MjrRect(xs[i], bottom, xs[i + 1] - xs[i], height) for i in range(n)]
-
-
-def _stamp(points: np.ndarray, disc: np.ndarray, step_px: float) -> np.ndarray:
-    """Integer pixels (n, 2) covered by a polyline through ``points`` (k, 2) drawn with the
-    pen ``disc`` (offsets (m, 2)), pen positions at most ``step_px`` apart."""
-    if len(points) == 1:
-        centres = points
-    else:
-        seg = np.diff(points, axis=0)
-        counts = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step_px), 1).astype(int)
-        frac = np.concatenate([np.arange(1, c + 1) / c for c in counts])
-        start = np.repeat(points[:-1], counts, axis=0)
-        centres = start + np.repeat(seg, counts, axis=0) * frac[:, None]
-    return (np.floor(centres)[:, None, :].astype(np.int64) + disc[None]).reshape(-1, 2)
-
-
-def _disc(radius: float) -> np.ndarray:
-    r = max(float(radius), 0.5)
-    span = int(math.ceil(r))
-    dy, dx = np.mgrid[-span:span + 1, -span:span + 1]
-    keep = dx.astype(float) ** 2 + dy.astype(float) ** 2 <= r * r + 0.25
-    return np.stack([dx[keep], dy[keep]], axis=1)
-
-
-class PanelPainter:
-    """The neuron panel of a video, drawn by MuJoCo once (axes, grid, titles, legends, no
-    traces) and then traced into the frame buffer with numpy a step at a time, the traces
-    under the legends: the figures cost a quarter of a frame each when MuJoCo draws them."""
-
-    def __init__(self, panel: NeuronPanel, rects, con, buf: np.ndarray, width: int,
-                 height: int):
-        self.panel, self.width, self.height = panel, int(width), int(height)
-        full = mujoco.MjrRect(0, 0, self.width, self.height)
-        saved = [(fig, j, int(fig.linepnt[j])) for fig in panel.figures
-                 for j in range(mujoco.mjMAXLINE)]
-        for fig, j, _ in saved:
-            fig.linepnt[j] = 0
-        bg = np.empty((self.height, self.width, 3), np.uint8)
-        nolegend = np.empty_like(bg)
-        try:
-            for rect, fig in zip(rects, panel.figures):
-                mujoco.mjr_figure(rect, fig, con)
-            mujoco.mjr_readPixels(bg, None, full, con)
-            for fig in panel.figures:
-                fig.flg_legend = 0
-            for rect, fig in zip(rects, panel.figures):
-                mujoco.mjr_figure(rect, fig, con)
-            mujoco.mjr_readPixels(nolegend, None, full, con)
-        finally:
-            for fig in panel.figures:
-                fig.flg_legend = 1
-            for fig, j, n in saved:
-                fig.linepnt[j] = n
-        self.background = bg  # GL rows, bottom up
-        paintable = np.zeros((self.height, self.width), bool)
-        self._areas = {}
-        for fig in panel.figures:
-            x0, x1 = (int(v) for v in fig.xaxispixel)
-            y0, y1 = (int(v) for v in fig.yaxispixel)
-            paintable[y0:y1 + 1, x0:x1 + 1] = True
-            self._areas[id(fig)] = (x0, x1, y0, y1)
-        paintable &= (bg == nolegend).all(axis=2)
-        self._paintable = paintable.reshape(-1)
-        self._pen = _disc(max(float(panel.figures[0].linewidth) / 2, 0.75))
-        self._lines = []  # (pixels (T, 2) of every step, rgb)
-        for fig, j, idx in panel._lines:
-            a = panel.activity[(id(fig), j)]
-            self._lines.append((self._to_px(fig, np.arange(len(a)) * panel.control_dt, a),
-                                np.round(np.asarray(fig.linergb[j]) * 255).astype(np.uint8)))
-        self._junctions = []
-        for fig, line, s in panel._junctions:
-            x0, x1, y0, y1 = self._areas[id(fig)]
-            (x, _), = self._to_px(fig, np.array([s * panel.control_dt]), np.array([0.0]))
-            ys = np.arange(y0, y1 + 1)
-            pix = np.stack([np.full(len(ys), int(np.floor(x))), ys], axis=1)
-            self._junctions.append((s, pix, np.round(np.asarray(fig.linergb[line])
-                                                     * 255).astype(np.uint8)))
-        self.reset(buf)
-
-    def _to_px(self, fig, t: np.ndarray, a: np.ndarray) -> np.ndarray:
-        x0, x1, y0, y1 = self._areas[id(fig)]
-        (tx0, tx1), (ay0, ay1) = fig.range
-        u = x0 + (t - tx0) / (tx1 - tx0) * (x1 - x0)
-        v = y0 + (np.clip(a, ay0, ay1) - ay0) / (ay1 - ay0) * (y1 - y0)
-        return np.stack([u, v], axis=1) + 0.5
-
-    def reset(self, buf: np.ndarray) -> None:
-        buf[:self.height] = self.background
-        self.step = -1
-
-    def _paint(self, flat: np.ndarray, pix: np.ndarray, rgb) -> None:
-        ok = (pix[:, 0] >= 0) & (pix[:, 0] < self.width) & (pix[:, 1] >= 0) \
-            & (pix[:, 1] < self.height)
-        idx = pix[ok, 1] * self.width + pix[ok, 0]
-        flat[idx[self._paintable[idx]]] = rgb
-
-    def paint(self, buf: np.ndarray, step: int) -> None:
-        """Bring the traces in ``buf`` (GL rows: the panel at the bottom) to ``step``."""
-        if step < self.step:
-            self.reset(buf)
-        if step == self.step:
-            return
-        flat = buf[:self.height].reshape(-1, 3)
-        first = max(self.step, 0)
-        for pixels, rgb in self._lines:
-            last = min(step, len(pixels) - 1)
-            if last >= first:
-                self._paint(flat, _stamp(pixels[first:last + 1], self._pen, 0.7), rgb)
-        for s, pix, rgb in self._junctions:
-            if self.step < s <= step:
-                self._paint(flat, pix, rgb)
-        self.step = step
 
 
 # ---------------------------------------------------------------------- the renderer
@@ -740,7 +186,7 @@ class FrameRenderer:
         self.camera, self.shadows, self.trail = camera, bool(shadows), bool(trail)
         self.overlay, self.annotations = bool(overlay), annotations or Annotations()
         self.steps = steps
-        self._body = _robot_body(model, robot_body)
+        self._body = robot_body_id(model, robot_body)
         self.panel = NeuronPanel(self.annotations, steps) if panel else None
         self.panel_height = panel_height(self.height) if panel else 0
         self.frame_height = self.height + self.panel_height
@@ -753,7 +199,7 @@ class FrameRenderer:
         x0, y0, x1, y1 = self.view.bounds
         cover = (min(cx - t * self.width / self.height, x0) - reach, min(cy - t, y0) - reach,
                  max(cx + t * self.width / self.height, x1) + reach, max(cy + t, y1) + reach)
-        self.model = _render_model(model, self.width, self.frame_height, samples, cover)
+        self.model = render_model(model, self.width, self.frame_height, samples, cover)
         self._cam = mujoco.MjvCamera()
         if camera == "top":
             self.view.apply(self._cam)
@@ -854,7 +300,7 @@ class FrameRenderer:
         where it shows the floor or a flat geom (the pixels the trail may be painted on)."""
         m, d, scn, con = self.model, mujoco.MjData(self.model), self._scn, self._con
         mujoco.mj_forward(m, d)
-        inside = _subtree(m, self._body)
+        inside = subtree(m, self._body)
         robot_geoms = [g for g in range(m.ngeom) if inside[m.geom_bodyid[g]]]
         d.geom_xpos[robot_geoms] += np.array([1e3, 1e3, 0.0])
         mujoco.mjv_updateScene(m, d, self._option, None, self._cam,
@@ -866,7 +312,7 @@ class FrameRenderer:
         mujoco.mjr_readPixels(background, None, self._full_rect, con)
         flat_geoms = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
                       or (not inside[m.geom_bodyid[g]]
-                          and _geom_boxes(m, d, np.array([g]))[..., 2].max() < TRAIL_Z_M)]
+                          and geom_boxes(m, d, np.array([g]))[..., 2].max() < TRAIL_Z_M)]
         segids = {scn.geoms[i].segid for i in range(scn.ngeom)
                   if scn.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM
                   and scn.geoms[i].objid in flat_geoms}
@@ -1072,11 +518,11 @@ class FrameRenderer:
         scale = _font_scale(h) / 100
         bw, bh = 140 * scale, 145 * scale  # the box of six lines of text, about
         boxes = []
-        geoms = _static_geoms(self.model, self._body)
+        geoms = static_geoms(self.model, self._body)
         data = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, data)
         if len(geoms):
-            for c in _geom_boxes(self.model, data, geoms):
+            for c in geom_boxes(self.model, data, geoms):
                 uv = self.view.project(c, w, h)
                 boxes.append((*uv.min(axis=0), *uv.max(axis=0)))
         if trajectory is not None:

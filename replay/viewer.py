@@ -53,8 +53,8 @@ import mujoco
 import numpy as np
 
 from replay.annotate import Annotations
-from replay.video import (NeuronPanel, RobotMarks, Trail, _render_model, _robot_body,
-                          fit_top_view)
+from replay.panel import NeuronPanel
+from replay.scene import RobotMarks, Trail, fit_top_view, render_model, robot_body_id
 
 __all__ = ["KEYS_HELP", "NoDisplayError", "Player", "check_display", "view"]
 
@@ -293,7 +293,7 @@ class _Scene:
     def __init__(self, handle, model, data, qpos_seq, ann: Annotations, *, panel: bool,
                  rays: bool, trail: bool, robot_body: str = "robot/khepera"):
         self.h, self.model, self.data, self.q, self.ann = handle, model, data, qpos_seq, ann
-        self.body = _robot_body(model, robot_body)
+        self.body = robot_body_id(model, robot_body)
         self.steps = len(qpos_seq) - 1
         vp = handle.viewport
         width, height = (vp.width, vp.height) if vp is not None and vp.width > 0 else (853, 682)
@@ -374,7 +374,7 @@ def view(model: mujoco.MjModel, qpos_seq, annotations: Annotations | None = None
         raise ValueError(f"qpos_seq of shape {qpos_seq.shape}: expected (T >= 1, nq={model.nq})")
     if seconds is not None and not seconds >= 0:
         raise ValueError(f"seconds={seconds}: must be >= 0")
-    _robot_body(model, robot_body)
+    robot_body_id(model, robot_body)
     check_display()
     ann = annotations or Annotations()
     steps = len(qpos_seq) - 1
@@ -386,7 +386,7 @@ def view(model: mujoco.MjModel, qpos_seq, annotations: Annotations | None = None
     base = fit_top_view(model, 1.0, robot_body=robot_body)
     x0, y0, x1, y1 = base.bounds
     span = max(x1 - x0, y1 - y0) + 1.0  # the floor: any window shape, any zoom out
-    m = _render_model(model, 640, 480, None, (x0 - span, y0 - span, x1 + span, y1 + span))
+    m = render_model(model, 640, 480, None, (x0 - span, y0 - span, x1 + span, y1 + span))
     d = mujoco.MjData(m)
     d.qpos[:] = qpos_seq[0]
     keys: queue.SimpleQueue = queue.SimpleQueue()

@@ -19,8 +19,9 @@ import pytest  # noqa: E402
 
 from replay.annotate import Annotations  # noqa: E402
 from cli_helper import render_logs  # noqa: E402
+from replay.panel import panel_height  # noqa: E402
 from replay.video import (FrameRenderer, RenderError, VideoWriter, frame_rate,  # noqa: E402
-                          panel_height, render_trajectory, write_video)
+                          render_trajectory, write_video)
 
 ROOT = Path(__file__).resolve().parents[1]
 W, H = 320, 240

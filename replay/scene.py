@@ -41,6 +41,7 @@ _ZERO3, _EYE9 = np.zeros(3), np.eye(3).ravel()
 
 # ---------------------------------------------------------------------- the model's geometry
 def subtree(model: mujoco.MjModel, body: int) -> np.ndarray:
+    """A mask (nbody,) of ``body`` and every body below it."""
     inside = np.zeros(model.nbody, bool)
     inside[body] = True
     for b in range(body + 1, model.nbody):  # parents come before their children
@@ -49,6 +50,7 @@ def subtree(model: mujoco.MjModel, body: int) -> np.ndarray:
 
 
 def robot_body_id(model: mujoco.MjModel, name: str) -> int:
+    """The id of the body ``name``; ValueError naming it if the model has none."""
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
     if body < 0:
         raise ValueError(f"robot_body={name!r} is not a body of the model")
@@ -65,6 +67,7 @@ def geom_boxes(model, data, geoms) -> np.ndarray:
 
 
 def static_geoms(model: mujoco.MjModel, robot: int) -> np.ndarray:
+    """The geoms outside the robot's subtree, planes left out: walls and goal markers."""
     inside = subtree(model, robot)
     keep = [g for g in range(model.ngeom) if not inside[model.geom_bodyid[g]]
             and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]

@@ -218,6 +218,8 @@ def summarize(out: Path, seeds: int = 5) -> dict:
         data = read_json(out / fname)
         if data is not None:
             summary[key] = data
+    if "compare_flat" not in summary and (partial := _arms_under_way(out, seed_list)):
+        summary["compare_flat_under_way"] = partial
     exp3 = {}
     for s in seed_list:
         r = read_json(out / "exp3" / f"seed{s}.json")
@@ -263,6 +265,24 @@ def fmt_range(st: dict) -> str:
     return f"{st['median']:g} ({st['min']:g}-{st['max']:g})"
 
 
+def _arms_under_way(out: Path, seed_list: list[int]) -> dict:
+    """Each flat arm begun before the three-arm comparison is whole: its post-evaluation, or
+    how many generations it has evaluated."""
+    partial = {}
+    for s in seed_list:
+        arms = {}
+        for arm in analysis.ARMS[1:]:
+            run = out / "exp2" / f"seed{s}-{arm}"
+            if (post := read_json(run / "post_eval.json")) is not None:
+                arms[arm] = {"goals_found": post["goals_found"],
+                             "stable_goals": post["stable_goals"]}
+            elif hist := _history(run):
+                arms[arm] = {"generations": len(hist)}
+        if arms:
+            partial[str(s)] = arms
+    return partial
+
+
 def format_summary(summary: dict) -> str:
     """The study's headline numbers, one line each, for the terminal."""
     lines = []
@@ -300,6 +320,12 @@ def format_summary(summary: dict) -> str:
     if cf:
         lines.append("three arms, stable goals (median): " + ", ".join(
             f"{a} {cf[f'{a}_stable_goals_median']:g}" for a in cf["arms"]))
+    if partial := summary.get("compare_flat_under_way"):
+        lines.append("three arms, under way (stable goals, found): " + "; ".join(
+            f"seed {s} " + ", ".join(
+                f"{arm} at generation {r['generations']}" if "generations" in r else
+                f"{arm} {r['stable_goals']} ({r['goals_found']})" for arm, r in arms.items())
+            for s, arms in partial.items()))
     return "\n".join(lines) or "nothing of the study is done yet"
 
 

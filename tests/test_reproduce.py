@@ -1,6 +1,7 @@
 """`khepera reproduce` and `khepera beyond` on a tiny budget: every stage, figure and record of
 the two studies, and second calls that resume instead of redoing."""
 import json
+import shutil
 
 import pytest
 
@@ -58,6 +59,7 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     for fig in ("fig3.png", "fig5.png", "compare_flat.png"):
         assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     arms = summary["compare_flat"]
+    assert "compare_flat_under_way" not in summary  # whole: no partial rows beside it
     assert arms["arms"] == ["hierarchical", "flat", "flat-pretrained"]
     assert [r["seed"] for r in arms["runs"]] == [1, 2]
     for s in (1, 2):
@@ -76,6 +78,21 @@ def test_reproduce_runs_every_stage_and_a_second_call_resumes(study):
     assert any(x.startswith("stability at generation 2, evolved with motor noise: ")
                for x in lines)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
+
+
+def test_summary_tells_where_the_three_arms_stand_before_they_are_whole(study, tmp_path):
+    out = tmp_path / "study"
+    shutil.copytree(study, out)
+    (out / "compare_flat.json").unlink()  # as if the comparison were still running:
+    (out / "exp2" / "seed2-flat-pretrained" / "post_eval.json").unlink()  # one arm unfinished
+    lines = khepera("reproduce", "--summary", "--seeds", "2", "--out", out).stdout.splitlines()
+    flat = json.loads((out / "exp2" / "seed1-flat" / "post_eval.json").read_text())
+    assert ("three arms, under way (stable goals, found): seed 1 flat "
+            f"{flat['stable_goals']} ({flat['goals_found']}), flat-pretrained ") in "\n".join(lines)
+    assert any(x.endswith("flat-pretrained at generation 2") for x in lines)
+    summary = json.loads((out / "summary.json").read_text())
+    assert "compare_flat" not in summary
+    assert summary["compare_flat_under_way"]["2"]["flat-pretrained"] == {"generations": 2}
 
 
 def test_reproduce_summary_of_a_study_just_begun_and_of_none(tmp_path):

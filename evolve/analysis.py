@@ -27,7 +27,6 @@ from tqdm import tqdm
 from khepera_mj.controller import Controller, load_controller
 from khepera_mj.files import atomic_write_text
 from khepera_mj.maze import enlarged
-from replay import plots
 from replay.log import read_log
 from evolve.config import Config
 from evolve.episodes import default_seed, trial_spec, write_episode
@@ -401,6 +400,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     paths = output_paths(name, base, out, json_path, tag)
     refuse_existing(paths, force)
     figure, js = paths[:2]
+    from replay import plots  # lazy (replay/plots.py)
     if name == "control-phase":
         result = control_phase(pool, cfg, controller, grid=grid, seed=seed, progress=progress)
         plots.plot_control_phase(result, figure)
@@ -515,6 +515,7 @@ def _figure6(cfg: Config, controller: Controller, result: dict, base: Path, figu
                       steps=2 * cfg.fitness.steps, maze=enlarged(own))
     rec, _ = write_episode(logs["enlarged"], cfg, controller, spec)
     out["enlarged_trial"] = out["enlarged"] = rec.result["turns"]
+    from replay import plots  # lazy (replay/plots.py)
     plots.plot_figure6(read_log(logs["original"]), read_log(logs["enlarged"]), figure,
                        task_set=row["set"])
     out.update({"log": str(logs["enlarged"]), "logs": {k: str(v) for k, v in logs.items()}})

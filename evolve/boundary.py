@@ -55,7 +55,6 @@ import numpy as np
 
 from khepera_mj.controller import Controller, load_controller
 from khepera_mj.files import atomic_write_text
-from replay import boundary_plots
 from evolve.analysis import COLLISION, _sweep, cell_labels, refuse_existing
 from evolve.config import Config
 from evolve.run import RunError, load_run
@@ -410,6 +409,7 @@ def analyze(run_dir: str | Path, pool, *, grids=DEFAULT_GRIDS,
                                 zooms=zoom, seed=seed, noise=noise, progress=progress)
     result["maze"] = cfg.maze.params().to_dict()  # the run's own maze, as swept
     result["controller"] = controller.provenance
+    from replay import boundary_plots  # lazy (replay/plots.py)
     boundary_plots.plot_boundary_dimension(result, paths[0])
     atomic_write_text(paths[1], dumps(result) + "\n")
     return result, summary_line(result), paths

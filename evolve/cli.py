@@ -27,7 +27,6 @@ from khepera_mj import maze, robot  # noqa: E402
 from khepera_mj.controller import ControllerFileError, loads_controller  # noqa: E402
 from khepera_mj.demo import run_demo  # noqa: E402
 from khepera_mj.files import atomic_write_text  # noqa: E402
-from replay import plots  # noqa: E402
 from replay.episode import TrialSpec, run_trial, trial_scene  # noqa: E402
 from khepera_mj.registry import RegistryError  # noqa: E402
 from replay.log import LogError, read_log, versions  # noqa: E402
@@ -289,6 +288,7 @@ def _compare_flat(args) -> int:
         out_dir=base, progress=not args.quiet,
         notice=lambda line: _say(args, line, file=sys.stderr))
     atomic_write_text(js, json.dumps(summary, indent=1) + "\n")
+    from replay import plots  # lazy (replay/plots.py)
     plots.plot_compare_flat(summary, out)
     rows = summary["runs"]
     _say(args, "compare-flat: stable goals " + "; ".join(
@@ -550,6 +550,7 @@ def _replay(args, log) -> int:
         if not log.complete:
             return 2 if (args.video or args.plot or args.verify) else 0
     if args.plot:
+        from replay import plots  # lazy (replay/plots.py)
         plots.plot_episode(log, args.plot)
         _say(args, f"wrote {args.plot}")
     if args.video:

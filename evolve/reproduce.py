@@ -38,7 +38,6 @@ from evolve import analysis, boundary
 from evolve.config import load_config
 from evolve.pool import make_pool
 from evolve.run import Run, resolve_lower
-from replay.plots import plot_compare_flat
 
 
 def evolve_marks(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
@@ -394,5 +393,6 @@ def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> None:
     if not js.exists():
         summary, _ = analysis.compare_flat(exp2, lambda: make_pool(workers, None),
                                            progress=not quiet)
+        from replay.plots import plot_compare_flat  # lazy (replay/plots.py)
         plot_compare_flat(summary, out / "compare_flat.png")
         atomic_write_text(js, json.dumps(summary, indent=1) + "\n")

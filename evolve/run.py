@@ -36,7 +36,6 @@ import numpy as np
 
 from khepera_mj.controller import Controller, dumps_controller, load_controller, save_controller
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
-from replay.plots import plot_fitness
 from evolve import config as config_mod
 from evolve.config import Config
 from evolve.episodes import run_scored, trial_spec, write_episode
@@ -302,6 +301,7 @@ class Run:
         if self.history:
             atomic_write_text(self.out / "history.csv", _csv(self.history))
             atomic_write_text(self.out / "timings.csv", _csv(self.timings))
+            from replay.plots import plot_fitness  # lazy (replay/plots.py)
             plot_fitness(self.history, self.out / "fitness.png", title=run_name(self.cfg))
         if self.evaluated is not None:
             save_controller(self.out / "best.json", self.best_controller())

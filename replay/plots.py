@@ -3,6 +3,10 @@
 Turn sequences have one colour everywhere (:func:`sequence_colour`): its hue is the sequence
 read as a binary fraction (L = 0, R = 1; left sequences warm, right ones cool), its lightness its
 depth (one turn light, four dark); a collision is always dark grey and no turn always light grey.
+
+Importing this module imports matplotlib's pyplot: half a second to a second. ``evolve``
+imports it (and :mod:`replay.boundary_plots`) only where a figure is drawn, marked "lazy":
+every ``khepera`` command and every spawned worker process would pay it otherwise.
 """
 from __future__ import annotations
 

@@ -19,6 +19,15 @@ def test_maze_writes_a_loadable_scene(tmp_path):
     assert model.nsensor == 9 and model.key("start").id == 0
 
 
+def test_the_command_line_and_its_workers_start_without_matplotlib():
+    """Every `khepera` call and every spawned worker imports evolve.cli: figures import
+    matplotlib where they are drawn, not at start-up (half a second to a second each)."""
+    code = ("import sys, evolve.cli, evolve.pool, evolve.beyond; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]", r.stdout
+
+
 def test_maze_bad_input_is_one_line_exit_2(tmp_path):
     for args in (["maze", "nine-goal", "--out", str(tmp_path / "x.xml")],
                  ["maze", "eight-goal", "--width", "0.05", "--out", str(tmp_path / "x.xml")],

@@ -20,6 +20,7 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      median stable goals) seeds 1-5 on to 200, retention of it and of the baseline at 200
   7. the sixteen-goals seed with the most stable goals at 200 on to 500
   8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
+  9. its seed with the most stable goals at 200 on to 500
 
 ``--shrink N`` divides every generation count by N (at least 1) to try the pipeline; with
 ``khepera reproduce --exp2-generations`` of 100/N it finds the baseline's marks.
@@ -121,6 +122,13 @@ class Study:
             return statistics.median(kept), statistics.median(stable), v
         return max(VARIANTS, key=key)
 
+    def carry_best(self, experiment, folder: str, seeds, generations: int) -> None:
+        """The seed of ``folder`` with the most stable goals at 200 (then the most goals found,
+        then the lowest seed) on to ``generations``."""
+        at200 = {s: self.post(folder, s, 200) for s in seeds}
+        top = max(seeds, key=lambda s: (at200[s]["stable_goals"], at200[s]["goals_found"], -s))
+        self.evolve(experiment, folder, [top], generations, marks=(50, 200))
+
     def merged(self, base: str, variant: str) -> Path:
         """``base``'s config with ``variant``'s changes to the network and fitness (its
         experiment and GA tables left out), written to OUT/BASE-VARIANT.toml."""
@@ -168,12 +176,11 @@ def beyond(out: Path, study: Path, **options) -> dict:
         st.retention("baseline", run, s, 200)
         st.retention(best, st.out / best / f"seed{s}", s, 200)
     # 7. the best sixteen-goals seed to 500
-    at200 = {s: st.post("sixteen-goals", s, 200) for s in three}
-    top = max(three, key=lambda s: (at200[s]["stable_goals"], at200[s]["goals_found"], -s))
-    st.evolve(st.config("sixteen-goals"), "sixteen-goals", [top], 500, marks=(50, 200))
-    # 8. sixteen goals with the best variant's changes
+    st.carry_best(st.config("sixteen-goals"), "sixteen-goals", three, 500)
+    # 8., 9. sixteen goals with the best variant's changes to 200, its best seed to 500
     merged = st.merged("sixteen-goals", best)
     st.evolve(merged, f"sixteen-goals-{best}", three, 200, marks=(50,))
+    st.carry_best(merged, f"sixteen-goals-{best}", three, 500)
     return summarize(st)
 
 

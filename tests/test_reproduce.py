@@ -119,6 +119,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
     assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]
+    assert {"50", "200", "500"} <= set(summary["goals"][best[0]])  # its best seed to 500 too
     merged = (out / f"{best[0]}.toml").read_text()
     assert 'name = "depth4"' in merged and "task_sets = 24" in merged
     for depth in (3, 4):

@@ -221,11 +221,12 @@ class DaskPool(_Closing):
                 wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 pass
-            done = [f for f in pending if f.done()]
+            # one look at each future: one that finished between two looks would go untold
+            still = [f for f in pending if not f.done()]
             if progress is not None:
-                for _ in done:
+                for _ in range(len(pending) - len(still)):
                     progress(1)
-            pending = [f for f in pending if not f.done()]
+            pending = still
             if self._cluster is None or not pending:
                 continue
             if self.client.scheduler_info().get("workers"):

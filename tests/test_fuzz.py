@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from evolve.config import ConfigError, load_config
-from evolve.cli import info_lines
+from evolve.cli.trials import info_lines
 from evolve.evaluate import Evaluator
 from khepera_mj.controller import ControllerFileError, dumps_controller, loads_controller
 from replay.log import LogError, read_log

@@ -74,8 +74,8 @@ def _stability_of_runs(args) -> int:
             say(args, f"{run}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     st = analysis.stability_summary(results)
     say(args, f"{len(results)} runs: >= 6 stable goals expected in "
-               f"{st['expected_runs_with_6']:.2f} of them; in at least 3 with chance "
-               f"{st['chance_3_or_more_runs_with_6']:.2f}")
+              f"{st['expected_runs_with_6']:.2f} of them; in at least 3 with chance "
+              f"{st['chance_3_or_more_runs_with_6']:.2f}")
     return 0
 
 
@@ -101,7 +101,8 @@ def _compare_flat(args) -> int:
     from replay import plots  # lazy (replay/plots.py)
     plots.plot_compare_flat(summary, out)
     rows = summary["runs"]
-    say(args, "compare-flat: stable goals " + "; ".join(
-        f"{arm} " + ", ".join(str(r[arm]["stable_goals"]) for r in rows) for arm in summary["arms"]),
-         f"  flat runs in {', '.join(map(str, flat_dirs))}", f"  wrote {out} and {js}")
+    counts = "; ".join(f"{arm} " + ", ".join(str(r[arm]["stable_goals"]) for r in rows)
+                       for arm in summary["arms"])
+    say(args, f"compare-flat: stable goals {counts}",
+        f"  flat runs in {', '.join(map(str, flat_dirs))}", f"  wrote {out} and {js}")
     return 0

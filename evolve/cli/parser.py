@@ -100,7 +100,8 @@ def _trial_options(r) -> None:
     r.add_argument("--seed", type=NONNEGATIVE, default=0, help="noise seed (default 0)")
     r.add_argument("--steps", type=POSITIVE,
                    help="trial length (default: the run's; enlarged mazes 2000)")
-    r.add_argument("--heading", type=float, default=90.0, help="start heading, degrees (default 90)")
+    r.add_argument("--heading", type=float, default=90.0,
+                   help="start heading, degrees (default 90)")
     r.add_argument("--drive", choices=robot.DRIVES, help="drive model (default: the run's)")
 
 

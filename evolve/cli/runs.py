@@ -108,7 +108,7 @@ def cmd_evolve(args) -> int:
     summary = run.post_evaluate()
     last = run.history[-1]
     say(args, f"{out}: {len(run.history)} generations, best {last['best']:.4g}, "
-               f"mean {last['mean']:.4g}")
+              f"mean {last['mean']:.4g}")
     _report_post(args, summary, out)
     return 0
 

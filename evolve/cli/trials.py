@@ -75,8 +75,8 @@ def cmd_render(args) -> int:
     who = "" if args.generation is None else \
         f"generation {args.generation} individual {controller.provenance['individual']}, "
     say(args, f"{who}{spec.maze['name']} maze, {spec.drive} drive, {rec.steps} steps, "
-               f"{spec.label}: turns {r['turns'] or '-'}, goal {r['goal'] or 'none'}, wall "
-               f"contacts {r['collisions']}")
+              f"{spec.label}: turns {r['turns'] or '-'}, goal {r['goal'] or 'none'}, wall "
+              f"contacts {r['collisions']}")
     if args.log:
         write_episode(args.log, cfg, controller, spec, rec)
         say(args, f"wrote {args.log}")

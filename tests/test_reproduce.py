@@ -149,6 +149,9 @@ def test_beyond_without_its_study_says_what_to_run(tmp_path):
     r = khepera("beyond", "--study", tmp_path / "none", "--out", tmp_path / "b", check=False)
     assert r.returncode != 0 and len(r.stderr.splitlines()) == 1
     assert "khepera reproduce --long" in r.stderr
+    r = khepera("beyond", "--summary", "--out", tmp_path / "nothing", check=False)
+    assert r.returncode == 2 and "no beyond study there" in r.stderr
+    assert len(r.stderr.splitlines()) == 1 and not (tmp_path / "nothing").exists()
 
 
 def test_first_stray_turns_count_where_unstable_sets_leave_their_sequence():

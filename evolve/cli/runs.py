@@ -160,12 +160,14 @@ def cmd_beyond(args) -> int:
                    quiet=args.quiet > 0, population=args.population,
                    trial_steps=args.trial_steps, shrink=args.shrink,
                    grids=boundary.parse_grids(args.grids))
+    out = Path(args.out)
     if args.summary:
-        summary = beyond_mod.summarize(beyond_mod.Study(Path(args.out), Path(args.study),
-                                                        **options))
+        if not out.is_dir():
+            raise UsageError(f"{out}: no beyond study there; give the --out of a khepera beyond")
+        summary = beyond_mod.summarize(beyond_mod.Study(out, Path(args.study), **options))
     else:
-        summary = beyond_mod.beyond(Path(args.out), Path(args.study), **options)
-    say(args, beyond_mod.format_summary(summary), f"wrote {Path(args.out) / 'summary.json'}")
+        summary = beyond_mod.beyond(out, Path(args.study), **options)
+    say(args, beyond_mod.format_summary(summary), f"wrote {out / 'summary.json'}")
     return 0
 
 

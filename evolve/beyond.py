@@ -36,6 +36,7 @@ from pathlib import Path
 from khepera_mj.files import atomic_write_text
 from evolve import boundary
 from evolve.config import dumps_config, load_config
+from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError
 
@@ -48,12 +49,12 @@ class Study:
     """One beyond-the-paper study: where it reads and writes, its budget, its helpers."""
 
     def __init__(self, out: Path, study: Path, configs: Path = CONFIGS, seeds: int = 5,
-                 workers=None, quiet: bool = False, population: int | None = None,
+                 pools=None, quiet: bool = False, population: int | None = None,
                  trial_steps: int | None = None, shrink: int = 1,
                  grids=boundary.DEFAULT_GRIDS):
         self.out, self.study, self.configs = Path(out), Path(study), Path(configs)
         self.seeds = list(range(1, seeds + 1))
-        self.workers, self.quiet = workers, quiet
+        self.pools, self.quiet = pools or pool_factory(), quiet
         self.population, self.trial_steps, self.shrink = population, trial_steps, shrink
         self.grids = tuple(grids)
         lower = self.study / "exp2" / "seed1" / "lower.json"
@@ -81,7 +82,7 @@ class Study:
         marks = sorted({self.g(m) for m in (*marks, generations)})
         for m in marks:
             for s in seeds:
-                evolve_marks(experiment, self.out / folder / f"seed{s}", m, s, self.workers,
+                evolve_marks(experiment, self.out / folder / f"seed{s}", m, s, self.pools,
                              self.quiet, self.lower, tuple(marks), self.population,
                              self.trial_steps, tag="beyond")
 
@@ -93,7 +94,7 @@ class Study:
         if kind == "boundary-dimension":
             options["grids"] = self.grids
         return analyse_once(kind, controller, stem.with_suffix(".png"),
-                            stem.with_suffix(".json"), self.workers, self.quiet, "beyond",
+                            stem.with_suffix(".json"), self.pools, self.quiet, "beyond",
                             **options)
 
     def kept(self, run: Path, generations: int) -> Path | None:

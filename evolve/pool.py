@@ -4,6 +4,7 @@ GA never knows which one ran its trials.
 """
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 import os
@@ -257,3 +258,10 @@ def make_pool(workers: int | None, scheduler: str | None,
     if scheduler:
         return DaskPool(scheduler, workers, connect_timeout=connect_timeout)
     return SerialPool() if workers == 1 else LocalPool(workers)
+
+
+def pool_factory(workers: int | None = None, scheduler: str | None = None,
+                 connect_timeout: float = DEFAULT_CONNECT_TIMEOUT_S) -> Callable:
+    """What a study opens a fresh pool with, for each run and analysis: :func:`make_pool` of
+    these options, called with no argument."""
+    return functools.partial(make_pool, workers, scheduler, connect_timeout)

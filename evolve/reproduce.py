@@ -36,11 +36,11 @@ from pathlib import Path
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
 from evolve import analysis, boundary
 from evolve.config import load_config
-from evolve.pool import make_pool
+from evolve.pool import pool_factory
 from evolve.run import Run, resolve_lower
 
 
-def evolve_marks(experiment, out: Path, generations: int, seed: int, workers, quiet: bool,
+def evolve_marks(experiment, out: Path, generations: int, seed: int, pools, quiet: bool,
             lower: Path | None = None, checkpoints: tuple[int, ...] = (),
             population: int | None = None, steps: int | None = None,
             tag: str = "reproduce") -> None:
@@ -61,7 +61,7 @@ def evolve_marks(experiment, out: Path, generations: int, seed: int, workers, qu
             print(f"[{tag}] {out}: to generation {g}", file=sys.stderr, flush=True)
         run = Run(cfg, out, resume=True, lower=None if lower is None else resolve_lower(lower))
         if not run.finished:
-            with make_pool(workers, None) as pool:
+            with pools() as pool:
                 run.evolve(pool)
         run.post_evaluate()
         # the controller post-evaluated, kept beside its post-evaluation (the marker of a mark
@@ -98,18 +98,21 @@ def stats(values):
             "n": len(vals), "of": len(values)}
 
 
-def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 100,
+def reproduce(out: Path, seeds: int = 5, pools=None, exp1_generations: int = 100,
               long: bool = False, quiet: bool = False, population: int | None = None,
               exp2_generations: int | None = None, grid: int = 21,
               trial_steps: int | None = None) -> dict:
     """The study, in the order that gives the most for the compute spent: each stage's seeds
     reach a mark before any of them goes past it, and the rows the paper reports at 50
-    generations come before those at 200, so that a study stopped early has whole rows."""
+    generations come before those at 200, so that a study stopped early has whole rows.
+    ``pools()`` gives a fresh pool for each run and analysis (:func:`evolve.pool.pool_factory`;
+    default: one worker process per core)."""
+    pools = pools or pool_factory()
     out.mkdir(parents=True, exist_ok=True)
     seed_list = list(range(1, seeds + 1))
     exp1 = [out / "exp1" / f"seed{s}" for s in seed_list]
     for s, run in zip(seed_list, exp1):
-        evolve_marks("tmaze", run, exp1_generations, s, workers, quiet,
+        evolve_marks("tmaze", run, exp1_generations, s, pools, quiet,
                      population=population, steps=trial_steps)
     lower = _choose_lower(exp1)
     marks = (24, 50)
@@ -126,16 +129,16 @@ def reproduce(out: Path, seeds: int = 5, workers=None, exp1_generations: int = 1
 
     def to(g, experiment, runs):
         for s, run in zip(seed_list, runs):
-            evolve_marks(experiment, run, g, s, workers, quiet, lower, all_marks, population,
+            evolve_marks(experiment, run, g, s, pools, quiet, lower, all_marks, population,
                          trial_steps)
 
     for g in marks:
         to(g, "eight-goal", exp2)
-    _analyses(out, lower, exp2, workers, quiet, grid, max(marks))  # Figures 3, 5, 6 at 50
+    _analyses(out, lower, exp2, pools, quiet, grid, max(marks))  # Figures 3, 5, 6 at 50
     for g in marks:
         to(g, noise_cfg, noisy)
-    _noise_analyses(out, exp2, noisy, workers, quiet, max(marks))
-    _compare_flat(out, exp2, workers, quiet)  # the three arms at 50
+    _noise_analyses(out, exp2, noisy, pools, quiet, max(marks))
+    _compare_flat(out, exp2, pools, quiet)  # the three arms at 50
     for g in long_marks:
         to(g, "eight-goal", exp2)
         to(g, noise_cfg, noisy)
@@ -328,7 +331,7 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines) or "nothing of the study is done yet"
 
 
-def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, grid: int,
+def _analyses(out: Path, lower: Path, exp2: list[Path], pools, quiet: bool, grid: int,
               mark: int) -> None:
     """Figures 3 and 5 on the chosen lower level and the experiment-2 run with the most stable
     goals at generation ``mark``; experiment 3 (Figure 6) on every experiment-2 run, in
@@ -344,13 +347,13 @@ def _analyses(out: Path, lower: Path, exp2: list[Path], workers, quiet: bool, gr
     jobs += [("stability", run / f"best_gen{mark}.json", out / "stability" / f"{run.name}.png",
               out / "stability" / f"{run.name}.json") for run in exp2]
     for name, run, fig, js in jobs:
-        analyse_once(name, run, fig, js, workers, quiet, grid=grid)
+        analyse_once(name, run, fig, js, pools, quiet, grid=grid)
     fig6 = out / "exp3" / f"{best.name}.png"
     if fig6.exists():
         atomic_write_bytes(out / "fig6.png", fig6.read_bytes())
 
 
-def _noise_analyses(out: Path, exp2: list[Path], noisy: list[Path], workers, quiet: bool,
+def _noise_analyses(out: Path, exp2: list[Path], noisy: list[Path], pools, quiet: bool,
                     mark: int) -> None:
     """What motor noise costs, in ``stability/``: every noisy run's controller at ``mark``
     with its own noise (``noise-seedS``), and every noiseless run's with the motor noise
@@ -358,15 +361,15 @@ def _noise_analyses(out: Path, exp2: list[Path], noisy: list[Path], workers, qui
     for run in noisy:
         analyse_once("stability", run / f"best_gen{mark}.json",
                      out / "stability" / f"noise-{run.name}.png",
-                     out / "stability" / f"noise-{run.name}.json", workers, quiet)
+                     out / "stability" / f"noise-{run.name}.json", pools, quiet)
     for run in exp2:
         analyse_once("stability", run / f"best_gen{mark}.json",
                      out / "stability" / f"{run.name}-motor-noise-on.png",
-                     out / "stability" / f"{run.name}-motor-noise-on.json", workers, quiet,
+                     out / "stability" / f"{run.name}-motor-noise-on.json", pools, quiet,
                      motor_noise=True)
 
 
-def analyse_once(kind: str, source: Path, fig: Path, js: Path, workers, quiet: bool,
+def analyse_once(kind: str, source: Path, fig: Path, js: Path, pools, quiet: bool,
                  tag: str = "reproduce", **options) -> dict:
     """One analysis (``analysis.analyze``'s, or ``boundary-dimension``) of a run or kept
     controller, written to ``fig`` and ``js`` unless ``js`` exists; an analysis that cannot be
@@ -376,7 +379,7 @@ def analyse_once(kind: str, source: Path, fig: Path, js: Path, workers, quiet: b
             print(f"[{tag}] {kind} on {source}", file=sys.stderr, flush=True)
         fig.parent.mkdir(parents=True, exist_ok=True)
         try:
-            with make_pool(workers, None) as pool:
+            with pools() as pool:
                 if kind == "boundary-dimension":
                     boundary.analyze(source, pool, out=fig, json_path=js, force=True, **options)
                 else:
@@ -387,11 +390,11 @@ def analyse_once(kind: str, source: Path, fig: Path, js: Path, workers, quiet: b
     return json.loads(js.read_text())
 
 
-def _compare_flat(out: Path, exp2: list[Path], workers, quiet: bool) -> None:
+def _compare_flat(out: Path, exp2: list[Path], pools, quiet: bool) -> None:
     """The hierarchical network against the two flat arms, each evolved beside its run."""
     js = out / "compare_flat.json"
     if not js.exists():
-        summary, _ = analysis.compare_flat(exp2, lambda: make_pool(workers, None),
+        summary, _ = analysis.compare_flat(exp2, pools,
                                            progress=not quiet)
         from replay.plots import plot_compare_flat  # lazy (replay/plots.py)
         plot_compare_flat(summary, out / "compare_flat.png")

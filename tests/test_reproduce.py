@@ -154,6 +154,26 @@ def test_beyond_without_its_study_says_what_to_run(tmp_path):
     assert len(r.stderr.splitlines()) == 1 and not (tmp_path / "nothing").exists()
 
 
+def test_a_study_evolves_on_the_executor_asked_for(tmp_path):
+    from evolve.pool import PoolError, pool_factory
+    from evolve.reproduce import evolve_marks, reproduce
+    # the CLI: a scheduler that does not answer is refused in one line, before anything is written
+    for cmd in (("reproduce",), ("beyond", "--study", tmp_path / "none")):
+        r = khepera(*cmd, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.5",
+                    "--out", tmp_path / "s", check=False)
+        assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
+        assert "no Dask scheduler answered" in r.stderr and not (tmp_path / "s").exists()
+    # the API: every run goes through the pools given, Dask's as the serial one, bit for bit
+    with pytest.raises(PoolError):
+        reproduce(tmp_path / "r", 1, pool_factory(2, "tcp://127.0.0.1:9", 0.5), quiet=True)
+    runs = {"serial": pool_factory(1), "dask": pool_factory(2, "local")}
+    for name, pools in runs.items():
+        evolve_marks("tmaze", tmp_path / name, 2, 7, pools, True, checkpoints=(1,),
+                     population=8, steps=60)
+    for f in ("history.csv", "best_gen1.json", "post_eval_gen1.json", "best_gen2.json"):
+        assert (tmp_path / "serial" / f).read_bytes() == (tmp_path / "dask" / f).read_bytes()
+
+
 def test_first_stray_turns_count_where_unstable_sets_leave_their_sequence():
     from evolve.reproduce import _first_stray_turns
     sets = [{"stable": False, "most_frequent": "LRL", "goals": ["LRL", "RRL", "LLL", "LRR", None]},

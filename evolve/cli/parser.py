@@ -21,7 +21,7 @@ def _study_options(p, out: str, steps: str = "") -> None:
     """The options ``khepera reproduce`` and ``khepera beyond`` share."""
     p.add_argument("--out", metavar="DIR", default=out, help=f"folder (default {out})")
     p.add_argument("--seeds", type=POSITIVE, default=5, help="seeds per experiment (default 5)")
-    p.add_argument("--workers", type=POSITIVE, help="worker processes (default: one per core)")
+    _pool_options(p)
     p.add_argument("--population", type=at_least(2),
                    help="a smaller population, to try it quickly (default: the configs', 80)")
     p.add_argument("--trial-steps", type=POSITIVE, metavar="N",

@@ -17,7 +17,7 @@ from evolve import bench, boundary
 from evolve import beyond as beyond_mod
 from evolve import config as config_mod
 from evolve.cli.common import UsageError, check_out, say
-from evolve.pool import check_memory, make_pool, worker_memory_mb
+from evolve.pool import check_memory, make_pool, pool_factory, worker_memory_mb
 from evolve.records import RecordsError, RunDatabase, find_runs
 from evolve.reproduce import format_summary, reproduce, summarize
 from evolve.run import Run, RunError, checkpoint_generation, is_run_folder, read_run_config, \
@@ -148,15 +148,25 @@ def cmd_reproduce(args) -> int:
             raise UsageError(f"{out}: no study there; give the --out of a khepera reproduce")
         summary = summarize(out, args.seeds)
     else:
-        summary = reproduce(out, args.seeds, args.workers, args.exp1_generations, args.long,
+        summary = reproduce(out, args.seeds, _pools(args), args.exp1_generations, args.long,
                             args.quiet > 0, args.population, args.exp2_generations, args.grid,
                             args.trial_steps)
     say(args, format_summary(summary), f"wrote {out / 'summary.json'}")
     return 0
 
 
+def _pools(args):
+    """A study's pools, one fresh for each run and analysis, as ``--workers`` and
+    ``--scheduler`` ask. A scheduler that does not answer is refused before anything is
+    written, as ``khepera evolve`` refuses it."""
+    pools = pool_factory(args.workers, args.scheduler, args.connect_timeout)
+    if args.scheduler and args.scheduler != "local" and not args.summary:
+        pools().close()
+    return pools
+
+
 def cmd_beyond(args) -> int:
-    options = dict(configs=Path(args.configs), seeds=args.seeds, workers=args.workers,
+    options = dict(configs=Path(args.configs), seeds=args.seeds, pools=_pools(args),
                    quiet=args.quiet > 0, population=args.population,
                    trial_steps=args.trial_steps, shrink=args.shrink,
                    grids=boundary.parse_grids(args.grids))

@@ -189,16 +189,18 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     lower = read_json(out / "exp2" / "seed1" / "lower.json")
     if lower is not None:
         summary["lower"] = lower.get("provenance", {})
+    under_way: dict = {}
     for name, stage in (("no_motor_noise", "exp2"), ("motor_noise", "exp2-noise")):
         rows = {}
         marks = sorted(int(p.stem.removeprefix("post_eval_gen"))
                        for p in (out / stage / "seed1").glob("post_eval_gen*.json"))
         for g in marks:
-            per_seed, posts = {}, []
+            per_seed, posts, waiting = {}, [], {}
             for s in seed_list:
                 run = out / stage / f"seed{s}"
                 post, hist = read_json(run / f"post_eval_gen{g}.json"), _history(run)
                 if post is None or len(hist) < g:
+                    waiting[s] = {"generations": len(hist)}
                     continue
                 posts.append(post)
                 h = hist[g - 1]
@@ -213,8 +215,14 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
+            elif per_seed:  # a mark some seeds have reached: where each stands
+                under_way.setdefault(name, {})[str(g)] = {str(s): r for s, r in sorted(
+                    {**waiting, **{s: {k: r[k] for k in ("goals_found", "stable_goals")}
+                                   for s, r in per_seed.items()}}.items())}
         if rows:
             summary.setdefault("exp2", {})[name] = rows
+    if under_way:
+        summary["exp2_under_way"] = under_way
     for key, fname in (("control_phase", "control_phase.json"), ("task_phase", "task_phase.json"),
                        ("compare_flat", "compare_flat.json")):
         data = read_json(out / fname)
@@ -293,12 +301,17 @@ def format_summary(summary: dict) -> str:
         st = e1["first_generation_turning"]
         lines.append(f"experiment 1: {len(e1['seeds'])} seeds; turning both ways at generation "
                      f"{fmt_range(st)} in {st['n']} of {st['of']}")
-    for name, rows in summary.get("exp2", {}).items():
-        for g, r in rows.items():
-            lines.append(f"experiment 2, {name.replace('_', ' ')}, generation {g}: found "
-                         f"{fmt_range(r['goals_found'])}, stable "
+    for name in ("no_motor_noise", "motor_noise"):
+        stage = f"experiment 2, {name.replace('_', ' ')}"
+        for g, r in summary.get("exp2", {}).get(name, {}).items():
+            lines.append(f"{stage}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}; "
                          f"{r['seeds_with_6_stable']} of {len(r['seeds'])} seeds with >= 6 stable")
+        for g, seeds in summary.get("exp2_under_way", {}).get(name, {}).items():
+            lines.append(f"{stage}, generation {g}, under way (stable goals, found): " + ", ".join(
+                f"seed {s} at generation {r['generations']}" if "generations" in r
+                else f"seed {s} {r['stable_goals']} ({r['goals_found']})"
+                for s, r in seeds.items()))
     for s, r in summary.get("exp3", {}).items():
         lines.append(f"experiment 3, seed {s}: " + (r["error"] if "error" in r else
                      f"{r['scales']['2']['retained']} of {r['scales']['2']['of']} stable sets "

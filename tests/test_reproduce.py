@@ -95,6 +95,24 @@ def test_summary_tells_where_the_three_arms_stand_before_they_are_whole(study, t
     assert summary["compare_flat_under_way"]["2"]["flat-pretrained"] == {"generations": 2}
 
 
+def test_summary_tells_where_each_seed_stands_at_a_mark_not_all_have_reached(study, tmp_path):
+    out = tmp_path / "study"
+    shutil.copytree(study, out)
+    (out / "exp2" / "seed2" / "post_eval_gen2.json").unlink()  # as if seed 2 had not got there
+    lines = khepera("reproduce", "--summary", "--seeds", "2", "--out", out).stdout.splitlines()
+    post = json.loads((out / "exp2" / "seed1" / "post_eval_gen2.json").read_text())
+    rows = [x for x in lines if x.startswith("experiment 2, no motor noise")]
+    assert rows[0].startswith("experiment 2, no motor noise, generation 1: found ")
+    assert rows[1] == ("experiment 2, no motor noise, generation 2, under way (stable goals, "
+                       f"found): seed 1 {post['stable_goals']} ({post['goals_found']}), seed 2 "
+                       "at generation 2")
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["exp2"]["no_motor_noise"]) == {"1"}  # only whole rows
+    assert summary["exp2_under_way"] == {"no_motor_noise": {"2": {
+        "1": {"goals_found": post["goals_found"], "stable_goals": post["stable_goals"]},
+        "2": {"generations": 2}}}}
+
+
 def test_reproduce_summary_of_a_study_just_begun_and_of_none(tmp_path):
     r = khepera("reproduce", "--summary", "--out", tmp_path)
     assert r.stdout.startswith("nothing of the study is done yet")

@@ -590,3 +590,29 @@ def compare_flat(run_dirs: list[Path], make_pool, *, out_dir: Path | None = None
         for k in ("goals_found", "stable_goals"):
             summary[f"{arm}_{k}_median"] = statistics.median(r[arm][k] for r in rows)
     return summary, folders
+
+
+def seeded_kept(run_dir: Path) -> dict | None:
+    """How much of its curriculum a run's best controller still carries: of the parameters
+    its initial genomes took from the run's ``lower.json`` (the config's ``genome.seed``
+    blocks), how many are at the level they started at, and the fraction of their bits; None
+    for a run without a curriculum."""
+    cfg = read_run_config(run_dir)
+    if not cfg.genome.seed:
+        return None
+    layout = Evaluator(cfg).layout
+    start = layout.seed(np.zeros((1, layout.n_bits), np.uint8), load_controller(
+        run_dir / "lower.json"), cfg.genome.seed)[0]
+    now = layout.encode(load_controller(run_dir / "best.json").parameters)
+    b = layout.bits_per_param
+    blocks = [blk for blk in layout.blocks if blk.name in cfg.genome.seed]
+    bits = np.concatenate([np.arange(blk.offset, blk.offset + blk.n_bits) for blk in blocks])
+    same = (start[bits] == now[bits]).reshape(-1, b)
+    powers = 1 << np.arange(b - 1, -1, -1)  # MSB first, as the genome is read
+    shift = np.abs(now[bits].reshape(-1, b) @ powers - start[bits].reshape(-1, b) @ powers)
+    return {"blocks": [blk.name for blk in blocks], "parameters": len(same),
+            "parameters_unchanged": int(same.all(axis=1).sum()),
+            "bits_unchanged_fraction": float(same.mean()),
+            # how far a parameter moved, as a fraction of its range (on its own scale)
+            "median_shift_of_range": float(np.median(shift) / (2 ** b - 1)),
+            "generation": load_controller(run_dir / "best.json").provenance.get("generation")}

@@ -230,6 +230,8 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             summary[key] = data
     if "compare_flat" not in summary and (partial := _arms_under_way(out, seed_list)):
         summary["compare_flat_under_way"] = partial
+    if "compare_flat" in summary and (kept := _curriculum_kept(out, seed_list)):
+        summary["compare_flat_curriculum_kept"] = kept
     exp3 = {}
     for s in seed_list:
         r = read_json(out / "exp3" / f"seed{s}.json")
@@ -293,6 +295,20 @@ def _arms_under_way(out: Path, seed_list: list[int]) -> dict:
     return partial
 
 
+def _curriculum_kept(out: Path, seed_list: list[int]) -> dict:
+    """Of each arm that starts from experiment 1's blocks, how much of them its best
+    controller still carries (:func:`analysis.seeded_kept`), by seed, with the medians."""
+    kept = {}
+    for arm in analysis.ARMS[1:]:
+        rows = {str(s): r for s in seed_list
+                if (out / "exp2" / f"seed{s}-{arm}" / "best.json").exists()
+                and (r := analysis.seeded_kept(out / "exp2" / f"seed{s}-{arm}")) is not None}
+        if rows:
+            kept[arm] = {"seeds": rows, **{k: stats([r[k] for r in rows.values()]) for k in (
+                "parameters_unchanged", "bits_unchanged_fraction", "median_shift_of_range")}}
+    return kept
+
+
 def format_summary(summary: dict) -> str:
     """The study's headline numbers, one line each, for the terminal."""
     lines = []
@@ -335,6 +351,13 @@ def format_summary(summary: dict) -> str:
     if cf:
         lines.append("three arms, stable goals (median): " + ", ".join(
             f"{a} {cf[f'{a}_stable_goals_median']:g}" for a in cf["arms"]))
+    for arm, k in summary.get("compare_flat_curriculum_kept", {}).items():
+        n = next(iter(k["seeds"].values()))["parameters"]
+        shift = k["median_shift_of_range"]
+        lines.append(f"three arms, {arm}: of the {n} parameters it took from experiment 1, "
+                     f"{fmt_range(k['parameters_unchanged'])} are unchanged; the median one "
+                     f"moved by {shift['median']:.1%} ({shift['min']:.1%}-{shift['max']:.1%}) "
+                     f"of its range")
     if partial := summary.get("compare_flat_under_way"):
         lines.append("three arms, under way (stable goals, found): " + "; ".join(
             f"seed {s} " + ", ".join(

@@ -113,6 +113,43 @@ def test_summary_tells_where_each_seed_stands_at_a_mark_not_all_have_reached(stu
         "2": {"generations": 2}}}}
 
 
+def test_how_much_of_its_curriculum_the_pretrained_arm_keeps(study, tmp_path):
+    import numpy as np
+    from khepera_mj.controller import load_controller, save_controller
+    from evolve.analysis import seeded_kept
+    from evolve.evaluate import Evaluator
+    from evolve.run import read_run_config
+    line = next(x for x in khepera("reproduce", "--summary", "--seeds", "2", "--out",
+                                   study).stdout.splitlines() if "took from experiment 1" in x)
+    assert line.startswith("three arms, flat-pretrained: of the 120 parameters it took")
+    assert seeded_kept(study / "exp2" / "seed1-flat") is None  # no curriculum, nothing to keep
+    run = tmp_path / "arm"
+    shutil.copytree(study / "exp2" / "seed1-flat-pretrained", run)
+    cfg, lower = read_run_config(run), load_controller(run / "lower.json")
+    layout = Evaluator(cfg).layout
+    genome = layout.seed(np.random.default_rng(0).integers(0, 2, (1, layout.n_bits)), lower,
+                         cfg.genome.seed)[0]
+    save_controller(run / "best.json", layout.controller(genome))
+    r = seeded_kept(run)  # the seeded genome itself: every parameter as it started
+    assert r["parameters"] == 120 and r["parameters_unchanged"] == 120
+    assert r["bits_unchanged_fraction"] == 1 and r["median_shift_of_range"] == 0
+    blk = next(b for b in layout.blocks if b.name == "V_lower")
+    genome[blk.offset] ^= 1  # the first parameter's most significant bit: half its range
+    save_controller(run / "best.json", layout.controller(genome))
+    r = seeded_kept(run)
+    assert r["parameters_unchanged"] == 119 and r["bits_unchanged_fraction"] == 1 - 1 / 960
+    other = next(b for b in layout.blocks if b.name not in cfg.genome.seed)
+    genome[other.offset:other.offset + other.n_bits] ^= 1  # a block of its own: not counted
+    save_controller(run / "best.json", layout.controller(genome))
+    assert seeded_kept(run)["parameters_unchanged"] == 119
+    for b in layout.blocks:  # every seeded parameter's most significant bit flipped (the first
+        if b.name in cfg.genome.seed:  # one back to where it started)
+            genome[b.offset:b.offset + b.n_bits:layout.bits_per_param] ^= 1
+    save_controller(run / "best.json", layout.controller(genome))
+    r = seeded_kept(run)
+    assert r["parameters_unchanged"] == 1 and r["median_shift_of_range"] == 128 / 255
+
+
 def test_reproduce_summary_of_a_study_just_begun_and_of_none(tmp_path):
     r = khepera("reproduce", "--summary", "--out", tmp_path)
     assert r.stdout.startswith("nothing of the study is done yet")

@@ -600,10 +600,10 @@ def seeded_kept(run_dir: Path) -> dict | None:
     cfg = read_run_config(run_dir)
     if not cfg.genome.seed:
         return None
-    layout = Evaluator(cfg).layout
+    layout, best = Evaluator(cfg).layout, load_controller(run_dir / "best.json")
     start = layout.seed(np.zeros((1, layout.n_bits), np.uint8), load_controller(
         run_dir / "lower.json"), cfg.genome.seed)[0]
-    now = layout.encode(load_controller(run_dir / "best.json").parameters)
+    now = layout.encode(best.parameters)
     b = layout.bits_per_param
     blocks = [blk for blk in layout.blocks if blk.name in cfg.genome.seed]
     bits = np.concatenate([np.arange(blk.offset, blk.offset + blk.n_bits) for blk in blocks])
@@ -615,4 +615,4 @@ def seeded_kept(run_dir: Path) -> dict | None:
             "bits_unchanged_fraction": float(same.mean()),
             # how far a parameter moved, as a fraction of its range (on its own scale)
             "median_shift_of_range": float(np.median(shift) / (2 ** b - 1)),
-            "generation": load_controller(run_dir / "best.json").provenance.get("generation")}
+            "generation": best.provenance.get("generation")}

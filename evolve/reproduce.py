@@ -154,6 +154,7 @@ def read_json(path: Path):
     return json.loads(path.read_text()) if path.exists() else None
 
 
+EXP2_STAGES = {"no_motor_noise": "exp2", "motor_noise": "exp2-noise"}  # summary key: folder
 STABILITY = {"stability": "seed{s}.json", "stability_motor_noise": "noise-seed{s}.json",
              "stability_noise_on": "seed{s}-motor-noise-on.json"}  # summary key: its files
 
@@ -190,18 +191,19 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     if lower is not None:
         summary["lower"] = lower.get("provenance", {})
     under_way: dict = {}
-    for name, stage in (("no_motor_noise", "exp2"), ("motor_noise", "exp2-noise")):
+    for name, stage in EXP2_STAGES.items():
         rows = {}
         marks = sorted(int(p.stem.removeprefix("post_eval_gen"))
                        for p in (out / stage / "seed1").glob("post_eval_gen*.json"))
         for g in marks:
-            per_seed, posts, waiting = {}, [], {}
+            per_seed, posts, where = {}, [], {}  # where: each seed's numbers, or its progress
             for s in seed_list:
                 run = out / stage / f"seed{s}"
                 post, hist = read_json(run / f"post_eval_gen{g}.json"), _history(run)
                 if post is None or len(hist) < g:
-                    waiting[s] = {"generations": len(hist)}
+                    where[str(s)] = {"generations": len(hist)}
                     continue
+                where[str(s)] = {k: post[k] for k in ("goals_found", "stable_goals")}
                 posts.append(post)
                 h = hist[g - 1]
                 per_seed[s] = {"best_goals_found": int(float(h["best_goals_found"])),
@@ -216,9 +218,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
             elif per_seed:  # a mark some seeds have reached: where each stands
-                under_way.setdefault(name, {})[str(g)] = {str(s): r for s, r in sorted(
-                    {**waiting, **{s: {k: r[k] for k in ("goals_found", "stable_goals")}
-                                   for s, r in per_seed.items()}}.items())}
+                under_way.setdefault(name, {})[str(g)] = where
         if rows:
             summary.setdefault("exp2", {})[name] = rows
     if under_way:
@@ -317,7 +317,7 @@ def format_summary(summary: dict) -> str:
         st = e1["first_generation_turning"]
         lines.append(f"experiment 1: {len(e1['seeds'])} seeds; turning both ways at generation "
                      f"{fmt_range(st)} in {st['n']} of {st['of']}")
-    for name in ("no_motor_noise", "motor_noise"):
+    for name in EXP2_STAGES:
         stage = f"experiment 2, {name.replace('_', ' ')}"
         for g, r in summary.get("exp2", {}).get(name, {}).items():
             lines.append(f"{stage}, generation {g}: found {fmt_range(r['goals_found'])}, stable "

@@ -77,7 +77,10 @@ def test_eight_goal_freezes_the_lower_level(tmp_path):
     r = khepera("evolve", "eight-goal", "--generations", 1, "--population", 8, "--out", c,
                 check=False)
     assert r.returncode == 2 and "--lower" in r.stderr and not c.exists()
-    khepera("evolve", "eight-goal", "--lower", lower, "--generations", 2, "--population", 8,
+    short = tmp_path / "short.toml"  # eight-goal on short trials: what is tested is the freezing
+    short.write_text("[experiment]\nkind = 'eight-goal'\n[fitness]\nsteps = 150\n"
+                     "[post_eval]\ntrials = 2\n")
+    khepera("evolve", short, "--lower", lower, "--generations", 2, "--population", 8,
             "--out", c, "--quiet", "--workers", 2)
     a, b = load_controller(lower / "best.json"), load_controller(c / "best.json")
     sl = a.architecture.levels

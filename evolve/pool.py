@@ -8,6 +8,7 @@ import functools
 import logging
 import multiprocessing
 import os
+import sys
 import time
 import traceback
 from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
@@ -41,6 +42,43 @@ class WorkerError(RuntimeError):
         if cause is not None and "Traceback" in str(cause):
             tb = str(cause).strip() + "\n"
         super().__init__(f"a worker raised {type(exc).__name__}: {exc}\n{tb}")
+
+
+def numerics() -> dict[str, str]:
+    """What decides a trial's last bits besides its seed and the code: MuJoCo's and numpy's
+    versions, the CPU features numpy picks its kernels by (an AVX-512 machine takes numpy's own
+    exp, sin and cos, another the C library's), and those functions' values on a fixed probe.
+    Two processes that agree on all four compute a trial alike, bit for bit."""
+    import hashlib
+    import mujoco
+    import numpy as np
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        cpu = ",".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))
+    except ImportError:  # numpy < 2 keeps them elsewhere; the probe still tells
+        cpu = "?"
+    x = np.linspace(-40.0, 40.0, 4099)
+    probe = hashlib.sha256()
+    for y in (np.exp(x), np.sin(x), np.cos(x), np.arctan2(x, x[::-1] + 0.5)):
+        probe.update(y.tobytes())
+    return {"mujoco": mujoco.__version__, "numpy": np.__version__, "cpu": cpu or "baseline",
+            "kernels": probe.hexdigest()[:12]}
+
+
+def numerics_mismatch(here: dict[str, str], workers: dict[str, dict[str, str]]) -> str | None:
+    """One line naming what the workers (address -> :func:`numerics`) and this process do not
+    share, or None when all compute alike."""
+    differ = []
+    for key in here:
+        others = [str(w.get(key)) for w in workers.values() if w.get(key) != here[key]]
+        if others:
+            differ.append(f"{key} {here[key]} here, {' or '.join(sorted(set(others)))} on "
+                          f"{len(others)} of {len(workers)} workers")
+    if not differ:
+        return None
+    return ("the Dask workers do not all compute alike: " + "; ".join(differ) + ". The same "
+            "seed may then not give the same results byte for byte; for that, use workers of "
+            "one CPU type with the same install (README, Determinism)")
 
 
 def memory_available_mb() -> float:
@@ -192,6 +230,10 @@ class DaskPool(_Closing):
                 if not hasattr(self, "client"):
                     self._client_log.setLevel(self._client_level)
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        self.mismatch = None if scheduler == "local" else numerics_mismatch(
+            numerics(), self.client.run(numerics))
+        if self.mismatch:
+            print(f"khepera: warning: {self.mismatch}", file=sys.stderr)
 
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
         from distributed.scheduler import KilledWorker

@@ -395,8 +395,10 @@ def _wall_pair(drive: str) -> dict:
     and gap), so that an explicit pair makes the very same contact, bit for bit. Refuses a
     robot whose chassis no longer has the walls' parameters (the mix would then differ)."""
     g = robot.robot_model(drive).geom("chassis")
-    mine = (tuple(g.solref), tuple(g.solimp), tuple(g.friction), float(g.solmix[0]),
-            int(g.priority[0]))
+    # MuJoCo 4.1 dropped solmix (the weight of a geom's solref and solimp in a mix): with
+    # equal parameters on both sides any weight gives the same contact, so 1.0 stands for it
+    solmix = float(g.solmix[0]) if hasattr(g, "solmix") else 1.0
+    mine = (tuple(g.solref), tuple(g.solimp), tuple(g.friction), solmix, int(g.priority[0]))
     if mine != (WALL_SOLREF, WALL_SOLIMP, _WALL_FRICTION, 1.0, 0):
         raise ValueError(f"the chassis's contact parameters {mine} differ from the walls' "
                          f"(khepera_mj.maze.WALL_SOLREF, ...): give the walls and the "

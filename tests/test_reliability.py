@@ -1,5 +1,6 @@
 """Faults injected for real: SIGKILL of the main process at many points, workers that die or
 raise, simulations that go unstable, and files read while being written."""
+import contextlib
 import os
 import signal
 import socket
@@ -115,24 +116,37 @@ def test_an_internal_bug_shows_its_traceback_and_exit_1(tmp_path):
     assert "report it" in r.stderr
 
 
-def test_a_lost_scheduler_ends_the_run_resumable_in_one_line(tmp_path):
+@contextlib.contextmanager
+def dask_cluster(*worker_envs: dict):
+    """A real Dask scheduler on a free local port and one single-threaded worker process per
+    environment given (added to this one's); yields the address and the scheduler process."""
     dask = Path(sys.executable).parent / "dask"
-    port = 20000 + os.getpid() % 20000
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     address = f"tcp://127.0.0.1:{port}"
     scheduler = subprocess.Popen([str(dask), "scheduler", "--port", str(port),
                                   "--no-dashboard"], stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL, start_new_session=True)
-    worker = subprocess.Popen([str(dask), "worker", address, "--nworkers", "1", "--nthreads",
-                               "1", "--no-dashboard"], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, start_new_session=True)
-    out = tmp_path / "run"
+    workers = [subprocess.Popen([str(dask), "worker", address, "--nworkers", "1", "--nthreads",
+                                 "1", "--no-dashboard"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True,
+                                env={**os.environ, **env}) for env in worker_envs]
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline:  # the scheduler is listening
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.1)
+        from distributed import Client
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(len(worker_envs), timeout=60)
+        yield address, scheduler
+    finally:
+        for p in (scheduler, *workers):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def test_a_lost_scheduler_ends_the_run_resumable_in_one_line(tmp_path):
+    out = tmp_path / "run"
+    with dask_cluster({}) as (address, scheduler):
         run = subprocess.Popen([sys.executable, "-m", "evolve.cli", "evolve", "smoke",
                                 "--generations", "100", "--quiet", "--out", str(out),
                                 "--scheduler", address, "--connect-timeout", "3"],
@@ -143,13 +157,8 @@ def test_a_lost_scheduler_ends_the_run_resumable_in_one_line(tmp_path):
         assert rows(out / "history.csv") >= 2, run.stderr.read() if run.poll() else "too slow"
         os.killpg(scheduler.pid, signal.SIGKILL)  # mid-run
         _, err = run.communicate(timeout=120)
-    finally:
-        for p in (scheduler, worker):
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
     assert run.returncode == 1, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "warning" not in err  # one worker computes like itself
     last = err.strip().splitlines()[-1]
     assert address in last and "lost" in last and "resumable" in last
     done = rows(out / "history.csv")
@@ -247,3 +256,17 @@ def test_a_local_dask_cluster_left_with_no_worker_ends_the_generation(monkeypatc
         with pytest.raises(pool_mod.WorkerLost, match="no worker for 3 s"):
             pool.map(_sleep_then, [(1,), (2,)])
         assert time.time() - t < 25
+
+
+def test_workers_that_compute_differently_are_named_in_one_warning(tmp_path):
+    # a worker with numpy's best CPU kernels switched off stands for a worker of another CPU
+    # type; the run goes on, its results valid but not byte-for-byte those of another cluster
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    best = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)][-1]
+    with dask_cluster({}, {"NPY_DISABLE_CPU_FEATURES": best}) as (address, _):
+        r = khepera("evolve", "smoke", "--generations", 1, "--quiet", "--out", tmp_path / "run",
+                    "--scheduler", address)
+    warning = [line for line in r.stderr.splitlines() if "warning" in line]
+    assert len(warning) == 1, r.stderr
+    assert f"cpu {best}" in warning[0] and "on 1 of 2 workers" in warning[0]
+    assert rows(tmp_path / "run" / "history.csv") == 1

@@ -44,11 +44,21 @@ class WorkerError(RuntimeError):
         super().__init__(f"a worker raised {type(exc).__name__}: {exc}\n{tb}")
 
 
+@functools.cache
+def _numerics() -> tuple[tuple[str, str], ...]:
+    return tuple(_measure_numerics().items())
+
+
 def numerics() -> dict[str, str]:
+    """:func:`_measure_numerics` of this process, measured once."""
+    return dict(_numerics())
+
+
+def _measure_numerics() -> dict[str, str]:
     """What decides a trial's last bits besides its seed and the code: MuJoCo's and numpy's
     versions, the CPU features numpy picks its kernels by (an AVX-512 machine takes numpy's own
     exp, sin and cos, another the C library's), and those functions' values on a fixed probe.
-    Two processes that agree on all four compute a trial alike, bit for bit."""
+    Processes that differ in any of them may compute a trial's last bits differently."""
     import hashlib
     import mujoco
     import numpy as np
@@ -65,20 +75,30 @@ def numerics() -> dict[str, str]:
             "kernels": probe.hexdigest()[:12]}
 
 
+def _differing(here: dict[str, str], others: list[dict]) -> list[tuple[str, list[str]]]:
+    """Each key of :func:`numerics` on which some of ``others`` differ from ``here``, with
+    their values."""
+    return [(key, [str(o.get(key)) for o in others if o.get(key) != here[key]])
+            for key in here if any(o.get(key) != here[key] for o in others)]
+
+
 def numerics_mismatch(here: dict[str, str], workers: dict[str, dict[str, str]]) -> str | None:
     """One line naming what the workers (address -> :func:`numerics`) and this process do not
     share, or None when all compute alike."""
-    differ = []
-    for key in here:
-        others = [str(w.get(key)) for w in workers.values() if w.get(key) != here[key]]
-        if others:
-            differ.append(f"{key} {here[key]} here, {' or '.join(sorted(set(others)))} on "
-                          f"{len(others)} of {len(workers)} workers")
+    differ = [f"{key} {here[key]} here, {' or '.join(sorted(set(odd)))} on {len(odd)} of "
+              f"{len(workers)} workers" for key, odd in _differing(here, list(workers.values()))]
     if not differ:
         return None
     return ("the Dask workers do not all compute alike: " + "; ".join(differ) + ". The same "
             "seed may then not give the same results byte for byte; for that, use workers of "
             "one CPU type with the same install (README, Determinism)")
+
+
+def numerics_changed(saved: dict[str, str], here: dict[str, str]) -> str | None:
+    """What differs between the :func:`numerics` a run's checkpoint was written with and this
+    process's ("cpu X86_V4 then, X86_V3 now"), or None."""
+    differ = [f"{key} {odd[0]} then, {here[key]} now" for key, odd in _differing(here, [saved])]
+    return "; ".join(differ) or None
 
 
 def memory_available_mb() -> float:

@@ -5,7 +5,8 @@ Folder layout (``--out DIR``):
   config.toml      the resolved configuration
   lower.json       experiment 2: the frozen experiment-1 controller
   checkpoint.npz   the single source of truth, written atomically after every generation: the
-                   next population, the last evaluated population and its fitness, the history
+                   next population, the last evaluated population and its fitness, the history,
+                   the numerics of the machine that wrote it (evolve.pool.numerics)
   run.sqlite       every individual of every generation: genome, fitness, parent, trials
                    (evolve.records); each generation's rows are committed before its checkpoint
   history.csv      one row per generation: best, mean, the fitness quartiles (q1, median, q3)
@@ -19,7 +20,8 @@ Folder layout (``--out DIR``):
 Every file is written to a temporary name and renamed (the folder synced after). A run killed
 at any moment leaves a checkpoint of its last whole generation; ``--resume`` deletes the
 database rows past it, rewrites the derived files from it and carries on, drawing exactly the
-random numbers the uninterrupted run would have drawn. Nothing is written until the settings
+random numbers the uninterrupted run would have drawn (on a machine that computes
+differently, it says so: the last bits may then differ). Nothing is written until the settings
 have been checked (the maze built, the task and genome made).
 """
 from __future__ import annotations
@@ -28,6 +30,7 @@ import csv
 import io
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -42,6 +45,7 @@ from evolve.episodes import run_scored, trial_spec, write_episode
 from evolve.evaluate import (EVOLVE, POST_EVAL, Evaluator, chunk_calls, concat_results,
                              make_context, run_chunk, trial_table)
 from evolve.ga import GA, GAState
+from evolve.pool import numerics, numerics_changed
 from evolve.records import DATABASE, RecordsError, RunDatabase, run_info, spread, trial_rows
 
 CHECKPOINT = "checkpoint.npz"
@@ -265,12 +269,19 @@ class Run:
                 if "evaluated_population" in z:
                     self.evaluated = (z["evaluated_population"].copy(),
                                       z["evaluated_fitness"].copy())
+                saved = json.loads(str(z["numerics"])) if "numerics" in z else None
         except Exception as e:  # a corrupt checkpoint is reported, never overwritten silently
             raise RunError(f"{path}: unreadable checkpoint ({type(e).__name__}); move it away to "
                            f"restart the run") from None
         if self.state.population.shape != (self.ga.population, self.evaluator.layout.n_bits):
             raise RunError(f"{path}: population shape {self.state.population.shape} does not fit "
                            f"the config")
+        changed = saved and numerics_changed(saved, numerics())
+        if changed and self.state.generation < self.generations:
+            print(f"khepera: warning: {self.out}: generations 0-{self.state.generation - 1} were "
+                  f"computed where the numerics differ from here ({changed}): the run goes on, "
+                  f"but not byte for byte as it would have gone there (README, Determinism)",
+                  file=sys.stderr)
         self._open_records()
         self._write_derived()
 
@@ -290,7 +301,8 @@ class Run:
         arrays = {"generation": np.int64(self.state.generation),
                   "population": self.state.population,
                   "history": np.array(json.dumps(self.history)),
-                  "timings": np.array(json.dumps(self.timings))}
+                  "timings": np.array(json.dumps(self.timings)),
+                  "numerics": np.array(json.dumps(numerics()))}  # a resume elsewhere warns
         if self.evaluated is not None:
             arrays["evaluated_population"], arrays["evaluated_fitness"] = self.evaluated
         np.savez(buf, **arrays)

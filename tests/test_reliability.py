@@ -258,11 +258,16 @@ def test_a_local_dask_cluster_left_with_no_worker_ends_the_generation(monkeypatc
         assert time.time() - t < 25
 
 
-def test_workers_that_compute_differently_are_named_in_one_warning(tmp_path):
-    # a worker with numpy's best CPU kernels switched off stands for a worker of another CPU
-    # type; the run goes on, its results valid but not byte-for-byte those of another cluster
+def best_cpu_feature() -> str:
+    """numpy's best kernels on this CPU: a process with them switched off
+    (NPY_DISABLE_CPU_FEATURES) stands for one on another CPU type."""
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-    best = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)][-1]
+    return [f for f in __cpu_dispatch__ if __cpu_features__.get(f)][-1]
+
+
+def test_workers_that_compute_differently_are_named_in_one_warning(tmp_path):
+    # the run goes on, its results valid but not byte for byte those of another cluster
+    best = best_cpu_feature()
     with dask_cluster({}, {"NPY_DISABLE_CPU_FEATURES": best}) as (address, _):
         r = khepera("evolve", "smoke", "--generations", 1, "--quiet", "--out", tmp_path / "run",
                     "--scheduler", address)
@@ -270,3 +275,17 @@ def test_workers_that_compute_differently_are_named_in_one_warning(tmp_path):
     assert len(warning) == 1, r.stderr
     assert f"cpu {best}" in warning[0] and "on 1 of 2 workers" in warning[0]
     assert rows(tmp_path / "run" / "history.csv") == 1
+
+
+def test_a_run_resumed_where_numpy_computes_differently_says_so(tmp_path):
+    out = tmp_path / "run"
+    khepera("evolve", "smoke", "--generations", 1, "--quiet", "--out", out)
+    same = khepera("evolve", "--out", out, "--resume", "--generations", 2, "--quiet")
+    assert "warning" not in same.stderr
+    best = best_cpu_feature()
+    moved = khepera("evolve", "--out", out, "--resume", "--generations", 3, "--quiet",
+                    env={"NPY_DISABLE_CPU_FEATURES": best})
+    warning = [line for line in moved.stderr.splitlines() if "warning" in line]
+    assert len(warning) == 1, moved.stderr
+    assert "generations 0-1" in warning[0] and f"cpu {best} then" in warning[0]
+    assert rows(out / "history.csv") == 3

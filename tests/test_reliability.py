@@ -273,7 +273,9 @@ def test_workers_that_compute_differently_are_named_in_one_warning(tmp_path):
                     "--scheduler", address)
     warning = [line for line in r.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1, r.stderr
-    assert f"cpu {best}" in warning[0] and "on 1 of 2 workers" in warning[0]
+    # this process's features, the best among them, against a worker's without it
+    assert best in warning[0].split("cpu ")[1].split(" here")[0], warning[0]
+    assert "on 1 of 2 workers" in warning[0]
     assert rows(tmp_path / "run" / "history.csv") == 1
 
 
@@ -287,5 +289,6 @@ def test_a_run_resumed_where_numpy_computes_differently_says_so(tmp_path):
                     env={"NPY_DISABLE_CPU_FEATURES": best})
     warning = [line for line in moved.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1, moved.stderr
-    assert "generations 0-1" in warning[0] and f"cpu {best} then" in warning[0]
+    assert "generations 0-1" in warning[0]
+    assert best in warning[0].split("cpu ")[1].split(" then")[0], warning[0]
     assert rows(out / "history.csv") == 3

@@ -44,16 +44,12 @@ class WorkerError(RuntimeError):
         super().__init__(f"a worker raised {type(exc).__name__}: {exc}\n{tb}")
 
 
-@functools.cache
-def _numerics() -> tuple[tuple[str, str], ...]:
-    return tuple(_measure_numerics().items())
-
-
 def numerics() -> dict[str, str]:
-    """:func:`_measure_numerics` of this process, measured once."""
-    return dict(_numerics())
+    """:func:`_measure_numerics` of this process, measured once (a copy)."""
+    return dict(_measure_numerics())
 
 
+@functools.cache
 def _measure_numerics() -> dict[str, str]:
     """What decides a trial's last bits besides its seed and the code: MuJoCo's and numpy's
     versions, the CPU features numpy picks its kernels by (an AVX-512 machine takes numpy's own
@@ -78,8 +74,8 @@ def _measure_numerics() -> dict[str, str]:
 def _differing(here: dict[str, str], others: list[dict]) -> list[tuple[str, list[str]]]:
     """Each key of :func:`numerics` on which some of ``others`` differ from ``here``, with
     their values."""
-    return [(key, [str(o.get(key)) for o in others if o.get(key) != here[key]])
-            for key in here if any(o.get(key) != here[key] for o in others)]
+    odd = {key: [str(o.get(key)) for o in others if o.get(key) != here[key]] for key in here}
+    return [(key, values) for key, values in odd.items() if values]
 
 
 def numerics_mismatch(here: dict[str, str], workers: dict[str, dict[str, str]]) -> str | None:
@@ -250,10 +246,10 @@ class DaskPool(_Closing):
                 if not hasattr(self, "client"):
                     self._client_log.setLevel(self._client_level)
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        self.mismatch = None if scheduler == "local" else numerics_mismatch(
+        mismatch = None if scheduler == "local" else numerics_mismatch(
             numerics(), self.client.run(numerics))
-        if self.mismatch:
-            print(f"khepera: warning: {self.mismatch}", file=sys.stderr)
+        if mismatch:
+            print(f"khepera: warning: {mismatch}", file=sys.stderr)
 
     def map(self, fn: Callable, calls: Sequence[tuple], progress: Callable | None = None) -> list:
         from distributed.scheduler import KilledWorker

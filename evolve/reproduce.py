@@ -206,10 +206,12 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 where[str(s)] = {k: post[k] for k in ("goals_found", "stable_goals")}
                 posts.append(post)
                 h = hist[g - 1]
+                rule = load_config(run / "config.toml").post_eval.stable_fraction
                 per_seed[s] = {"best_goals_found": int(float(h["best_goals_found"])),
                                "best_goals_every_trial": int(float(h["best_goals_every_trial"])),
                                "goals_found": post["goals_found"],
-                               "stable_goals": post["stable_goals"], "stable": post["stable"]}
+                               "stable_goals": post["stable_goals"], "stable": post["stable"],
+                               "sets_holding_turns": sets_holding_turns(post, rule)}
             if len(per_seed) == len(seed_list):  # only whole rows
                 rows[str(g)] = {"seeds": per_seed, "seeds_with_6_stable": sum(
                     r["stable_goals"] >= 6 for r in per_seed.values()),
@@ -217,6 +219,9 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
+                rows[str(g)]["sets_holding_turns"] = {t: stats(
+                    [r["sets_holding_turns"][t] for r in per_seed.values()])
+                    for t in next(iter(per_seed.values()))["sets_holding_turns"]}
             elif per_seed:  # a mark some seeds have reached: where each stands
                 under_way.setdefault(name, {})[str(g)] = where
         if rows:
@@ -250,6 +255,23 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             summary[key] = analysis.stability_summary(stab)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def sets_holding_turns(post: dict, fraction: float) -> dict:
+    """How far each set's sequence repeats: for t = 1, 2, ..., the number of sets whose most
+    frequent first t turns take at least ``fraction`` of its trials (the stable rule applied to
+    the start of the sequence; a trial that reaches no goal counts against). At the last turn
+    this is the number of stable sets. A run evolving under motor noise can hold its first
+    turns long before it holds a whole sequence."""
+    depth = max((len(g) for st in post["sets"] for g in st["goals"] if g), default=0)
+    held = {}
+    for t in range(1, depth + 1):
+        held[str(t)] = 0
+        for st in post["sets"]:
+            starts = [g[:t] for g in st["goals"] if g]
+            top = max((starts.count(x) for x in set(starts)), default=0)
+            held[str(t)] += bool(starts) and top / len(st["goals"]) >= fraction  # as summarise_post
+    return held
 
 
 def _first_stray_turns(posts) -> dict:
@@ -322,7 +344,10 @@ def format_summary(summary: dict) -> str:
         for g, r in summary.get("exp2", {}).get(name, {}).items():
             lines.append(f"{stage}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}; "
-                         f"{r['seeds_with_6_stable']} of {len(r['seeds'])} seeds with >= 6 stable")
+                         f"{r['seeds_with_6_stable']} of {len(r['seeds'])} seeds with >= 6 stable"
+                         + ("; sets holding their first 1, 2, ... turns (median) " + ", ".join(
+                             f"{v['median']:g}" for v in r["sets_holding_turns"].values())
+                            if "sets_holding_turns" in r else ""))
         for g, seeds in summary.get("exp2_under_way", {}).get(name, {}).items():
             lines.append(f"{stage}, generation {g}, under way (stable goals, found): " + ", ".join(
                 f"seed {s} at generation {r['generations']}" if "generations" in r

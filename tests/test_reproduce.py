@@ -236,3 +236,14 @@ def test_first_stray_turns_count_where_unstable_sets_leave_their_sequence():
             {"stable": False, "most_frequent": None, "goals": [None, None]}]  # no goal: out
     assert _first_stray_turns([{"sets": sets}, {"sets": sets[:1]}]) == \
         {"1": 2, "2": 2, "3": 2, "none": 2}
+
+
+def test_sets_holding_turns_apply_the_stable_rule_to_the_start_of_each_sequence():
+    from evolve.reproduce import sets_holding_turns
+    sets = [{"goals": ["LRL"] * 7 + ["LLR", "RRR", None]},  # L 8 of 10, LR 7, LRL 7: stable
+            {"goals": ["RLL", "RLR", "RRL", "RLL", "RLR", "RLL", "RRR", "RLL", "RLR", "RLR"]},
+            {"goals": ["LRR"] * 6 + [None] * 4}]  # no goal counts against: L 6 of 10
+    # set 2: R 10 of 10, RL 7 of 10, RLL 4 and RLR 4 of 10
+    assert sets_holding_turns({"sets": sets}, 0.7) == {"1": 2, "2": 2, "3": 1}
+    assert sets_holding_turns({"sets": sets}, 0.6) == {"1": 3, "2": 3, "3": 2}
+    assert sets_holding_turns({"sets": [{"goals": [None, None]}]}, 0.7) == {}

@@ -219,9 +219,10 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 for k in ("best_goals_found", "best_goals_every_trial", "goals_found",
                           "stable_goals"):
                     rows[str(g)][k] = stats([r[k] for r in per_seed.values()])
+                turns = sorted({t for r in per_seed.values() for t in r["sets_holding_turns"]},
+                               key=int)  # a seed that reaches no goal holds no turn
                 rows[str(g)]["sets_holding_turns"] = {t: stats(
-                    [r["sets_holding_turns"][t] for r in per_seed.values()])
-                    for t in next(iter(per_seed.values()))["sets_holding_turns"]}
+                    [r["sets_holding_turns"].get(t, 0) for r in per_seed.values()]) for t in turns}
             elif per_seed:  # a mark some seeds have reached: where each stands
                 under_way.setdefault(name, {})[str(g)] = where
         if rows:

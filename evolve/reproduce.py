@@ -31,6 +31,7 @@ import csv
 import json
 import statistics
 import sys
+from collections import Counter
 from pathlib import Path
 
 from khepera_mj.files import atomic_write_bytes, atomic_write_text
@@ -192,7 +193,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
         summary["lower"] = lower.get("provenance", {})
     under_way: dict = {}
     for name, stage in EXP2_STAGES.items():
-        rows = {}
+        rows, rules = {}, {}  # rules: each seed's stable fraction, read once for all its marks
         marks = sorted(int(p.stem.removeprefix("post_eval_gen"))
                        for p in (out / stage / "seed1").glob("post_eval_gen*.json"))
         for g in marks:
@@ -206,12 +207,13 @@ def summarize(out: Path, seeds: int = 5) -> dict:
                 where[str(s)] = {k: post[k] for k in ("goals_found", "stable_goals")}
                 posts.append(post)
                 h = hist[g - 1]
-                rule = load_config(run / "config.toml").post_eval.stable_fraction
+                if s not in rules:
+                    rules[s] = load_config(run / "config.toml").post_eval.stable_fraction
                 per_seed[s] = {"best_goals_found": int(float(h["best_goals_found"])),
                                "best_goals_every_trial": int(float(h["best_goals_every_trial"])),
                                "goals_found": post["goals_found"],
                                "stable_goals": post["stable_goals"], "stable": post["stable"],
-                               "sets_holding_turns": sets_holding_turns(post, rule)}
+                               "sets_holding_turns": sets_holding_turns(post, rules[s])}
             if len(per_seed) == len(seed_list):  # only whole rows
                 rows[str(g)] = {"seeds": per_seed, "seeds_with_6_stable": sum(
                     r["stable_goals"] >= 6 for r in per_seed.values()),
@@ -269,9 +271,8 @@ def sets_holding_turns(post: dict, fraction: float) -> dict:
     for t in range(1, depth + 1):
         held[str(t)] = 0
         for st in post["sets"]:
-            starts = [g[:t] for g in st["goals"] if g]
-            top = max((starts.count(x) for x in set(starts)), default=0)
-            held[str(t)] += bool(starts) and top / len(st["goals"]) >= fraction  # as summarise_post
+            top = max(Counter(g[:t] for g in st["goals"] if g).values(), default=0)
+            held[str(t)] += top > 0 and top / len(st["goals"]) >= fraction  # as summarise_post
     return held
 
 

@@ -7,17 +7,18 @@ top-down baseline, analysed at the controllers it keeps at generations 50, 100 a
 Under ``--out DIR`` (default ``results/beyond``), in this order, every seed of a stage reaching
 a mark before any goes past it, so that a study stopped early has whole rows:
 
-  1. retention: bottom-up-lower, bottom-up-ir and multiscale, seeds 1-5 to generation 100
-     (post-evaluated at 50 and 100) in VARIANT/seedS; the retention analysis (stable sets kept
-     at corridor scales 1.5, 2 and 3; scale 2 is experiment 3) of each at 100, and of the
-     baseline, in retention/NAME-seedS-genG.json and .png
+  1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
+     scale 2 is experiment 3) of the baseline at 50, 100 and 200; then bottom-up-lower,
+     bottom-up-ir and multiscale, seeds 1-5, all three to generation 50, then all three to
+     100 (VARIANT/seedS, post-evaluated at each), each analysed at each mark as it gets
+     there; in retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
   4. sixteen-goals seeds 1-3 on to 200
   5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100
   6. the best retention variant (the highest median fraction kept at scale 2, then the most
-     median stable goals) seeds 1-5 on to 200, retention of it and of the baseline at 200
+     median stable goals) seeds 1-5 on to 200, and its retention at 200
   7. the sixteen-goals seed with the most stable goals at 200 on to 500
   8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
   9. its seed with the most stable goals at 200 on to 500
@@ -146,14 +147,16 @@ def beyond(out: Path, study: Path, **options) -> dict:
     st = Study(out, study, **options)
     st.out.mkdir(parents=True, exist_ok=True)
     baseline = [st.study / "exp2" / f"seed{s}" for s in st.seeds]
-    # 1. retention
-    for v in VARIANTS:
-        st.evolve(st.config(v), v, st.seeds, 100, marks=(50,))
-    for s, run in zip(st.seeds, baseline):
-        st.retention("baseline", run, s, 100)
-    for v in VARIANTS:
-        for s in st.seeds:
-            st.retention(v, st.out / v / f"seed{s}", s, 100)
+    # 1. retention: the baseline at each mark it keeps; then every variant at a mark, and its
+    # retention there, before any variant goes past it (early rows compare all three)
+    for g in (50, 100, 200):
+        for s, run in zip(st.seeds, baseline):
+            st.retention("baseline", run, s, g)
+    for m in (50, 100):
+        for v in VARIANTS:
+            st.evolve(st.config(v), v, st.seeds, m, marks=(50,))
+            for s in st.seeds:
+                st.retention(v, st.out / v / f"seed{s}", s, m)
     # 2., 3. the boundary dimension at depth 3 and depth 4, sixteen goals to 50
     for s, run in zip(st.seeds, baseline):
         st.analyse("boundary-dimension", st.kept(run, 50),
@@ -173,8 +176,7 @@ def beyond(out: Path, study: Path, **options) -> dict:
     best = st.best_variant()
     st.say(f"the best retention variant: {best}")
     st.evolve(st.config(best), best, st.seeds, 200, marks=(50, 100))
-    for s, run in zip(st.seeds, baseline):
-        st.retention("baseline", run, s, 200)
+    for s in st.seeds:
         st.retention(best, st.out / best / f"seed{s}", s, 200)
     # 7. the best sixteen-goals seed to 500
     st.carry_best(st.config("sixteen-goals"), "sixteen-goals", three, 500)
@@ -231,7 +233,7 @@ def summarize(st: Study) -> dict:
     summary: dict = {"seeds": st.seeds, "study": str(st.study), "shrink": st.shrink}
     retention = {}
     for name in ("baseline",) + VARIANTS:
-        for g in (100, 200):
+        for g in (50, 100, 200):
             rows = {}
             for s in st.seeds:
                 r = read_json(st.out / "retention" / f"{name}-seed{s}-gen{g}.json")

@@ -184,7 +184,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
                 "--shrink", "100")
-    assert r.stdout.startswith("retention, baseline, generation 100: stable goals")
+    assert r.stdout.startswith("retention, baseline, generation 50: stable goals")
 
 
 def test_the_third_level_split_by_hand():

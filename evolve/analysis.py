@@ -420,6 +420,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                            progress=progress)
         result["motor_noise"] = cfg.sim.motor_noise
         result["evolved_with_motor_noise"] = evolved_noise
+        result["controller"] = controller.provenance  # the figure's title names it
         own = _own_post_eval(base, controller) \
             if generation is None and motor_noise is None else None
         if own is not None:  # what the run's own post-evaluation counted, for comparison

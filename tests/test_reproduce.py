@@ -1,6 +1,7 @@
 """`khepera reproduce` and `khepera beyond` on a tiny budget: every stage, figure and record of
 the two studies, and second calls that resume instead of redoing."""
 import json
+import re
 import shutil
 
 import pytest
@@ -185,6 +186,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
                 "--shrink", "100")
     assert r.stdout.startswith("retention, baseline, generation 50: stable goals")
+    assert re.search(r"stable sets kept at scale 1\.5 \d+% \(\d+%-\d+%\), 2 \d+%", r.stdout)
 
 
 def test_the_third_level_split_by_hand():

@@ -275,20 +275,14 @@ def summarize(st: Study) -> dict:
     return summary
 
 
-def _percent(st: dict) -> str:
-    """A fraction's median (range) in whole percent: ``20% (8%-67%)``."""
-    return "none" if st["median"] is None else \
-        f"{st['median']:.0%} ({st['min']:.0%}-{st['max']:.0%})"
-
-
 def format_summary(summary: dict) -> str:
     lines = []
     for name, by_g in summary.get("retention", {}).items():
         for g, r in by_g.items():
             lines.append(f"retention, {name}, generation {g}: stable goals "
                          f"{fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
-                         f"{_percent(r['kept_x1.5'])}, 2 {_percent(r['kept_x2'])}, 3 "
-                         f"{_percent(r['kept_x3'])} ({len(r['seeds'])} seeds)")
+                         f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
+                         f"{fmt_range(r['kept_x3'], '.0%')} ({len(r['seeds'])} seeds)")
     for depth, r in summary.get("boundary_dimension", {}).items():
         lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'])} (smooth "
                      f"{fmt_range(r['smooth'])}, shuffled {fmt_range(r['shuffled'])}; "

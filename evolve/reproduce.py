@@ -295,10 +295,12 @@ def _first_stray_turns(posts) -> dict:
     return counts
 
 
-def fmt_range(st: dict) -> str:
+def fmt_range(st: dict, spec: str = "g") -> str:
+    """Median (min-max) of :func:`stats`, each formatted by ``spec`` (``".0%"``: whole
+    percent, ``20% (8%-67%)``)."""
     if st["median"] is None:
         return "none"
-    return f"{st['median']:g} ({st['min']:g}-{st['max']:g})"
+    return f"{st['median']:{spec}} ({st['min']:{spec}}-{st['max']:{spec}})"
 
 
 def _arms_under_way(out: Path, seed_list: list[int]) -> dict:

@@ -92,20 +92,14 @@ def test_fitness_draws_are_equation_1_of_resampled_evaluations():
     assert abs(f["mean"] - 5.375) < 0.02 and f["quantiles"]["0.95"] == 6.0
 
 
-def test_the_stability_figure_names_the_controller_it_tried(runs, tmp_path, monkeypatch):
+def test_the_stability_figure_names_the_controller_it_tried(runs, tmp_path, figures):
     from evolve.analysis import analyze
     from evolve.pool import SerialPool
-    from replay import plots
-    titles, save = [], plots.save_figure
-
-    def keep(fig, path, dpi=110):  # the figure's title, read before it is saved
-        titles.append(fig._suptitle.get_text())
-        return save(fig, path, dpi=40)
-    monkeypatch.setattr(plots, "save_figure", keep)
     _, e = runs
     analyze("stability", e, SerialPool(), trials=2, out=tmp_path / "s.png",
             json_path=tmp_path / "s.json")
     c = json.loads((tmp_path / "s.json").read_text())["controller"]
+    titles = [fig._suptitle.get_text() for fig in figures]
     assert c["run"] != "controller" and len(titles) == 1
     assert titles[0].startswith(f"{c['run']}, generation {c['generation'] + 1}; motor noise off")
 

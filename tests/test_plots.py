@@ -6,7 +6,6 @@ from types import SimpleNamespace
 
 import matplotlib.image
 import numpy as np
-import pytest
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
@@ -17,20 +16,6 @@ from matplotlib.collections import PolyCollection
 from matplotlib.text import Text
 
 from replay import plots
-
-
-@pytest.fixture
-def figures(monkeypatch):
-    """The figures the plot functions save, kept to inspect."""
-    kept = []
-    save = plots.save_figure
-
-    def keep(fig, path, dpi=110):
-        kept.append(fig)
-        return save(fig, path, dpi=40)  # small PNGs: fast
-
-    monkeypatch.setattr(plots, "save_figure", keep)
-    return kept
 
 
 def _renderer(fig):

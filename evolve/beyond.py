@@ -9,8 +9,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200; then bottom-up-lower,
-     bottom-up-ir and multiscale, seeds 1-5, all three to generation 50, then all three to
-     100 (VARIANT/seedS, post-evaluated at each), each analysed at each mark as it gets
+     bottom-up-lowpass, bottom-up-ir and multiscale, seeds 1-5, all four to generation 50,
+     then all four to 100 (VARIANT/seedS, post-evaluated at each), each analysed at each mark as it gets
      there; in retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
@@ -41,7 +41,7 @@ from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError
 
-VARIANTS = ("bottom-up-lower", "bottom-up-ir", "multiscale")
+VARIANTS = ("bottom-up-lower", "bottom-up-lowpass", "bottom-up-ir", "multiscale")
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 
@@ -132,10 +132,10 @@ class Study:
         self.evolve(experiment, folder, [top], generations, marks=(50, 200))
 
     def merged(self, base: str, variant: str) -> Path:
-        """``base``'s config with ``variant``'s changes to the network and fitness (its
-        experiment and GA tables left out), written to OUT/BASE-VARIANT.toml."""
+        """``base``'s config with ``variant``'s changes to the network, genome and fitness
+        (its experiment and GA tables left out), written to OUT/BASE-VARIANT.toml."""
         changes = {k: v for k, v in tomllib.loads(self.config(variant).read_text()).items()
-                   if k in ("network", "fitness")}
+                   if k in ("network", "genome", "fitness")}
         cfg = load_config(self.config(base)).replace(
             experiment={"name": f"{base}-{variant}"}, **changes)
         path = self.out / f"{base}-{variant}.toml"
@@ -148,7 +148,7 @@ def beyond(out: Path, study: Path, **options) -> dict:
     st.out.mkdir(parents=True, exist_ok=True)
     baseline = [st.study / "exp2" / f"seed{s}" for s in st.seeds]
     # 1. retention: the baseline at each mark it keeps; then every variant at a mark, and its
-    # retention there, before any variant goes past it (early rows compare all three)
+    # retention there, before any variant goes past it (early rows compare them all)
     for g in (50, 100, 200):
         for s, run in zip(st.seeds, baseline):
             st.retention("baseline", run, s, g)

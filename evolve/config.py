@@ -21,6 +21,7 @@ from pydantic import SerializeAsAny, ValidationError, field_validator, model_val
 from khepera_mj import robot
 from khepera_mj.controller import ARCHITECTURES, Architecture
 from khepera_mj.files import atomic_write_text
+from khepera_mj.genome import GenomeLayout
 from khepera_mj.maze import MAZES, MazeError, MazeParams, build_layout, maze_from_dict
 from khepera_mj.registry import RegistryError
 from khepera_mj.sensors import RESPONSE_TABLES, IRModel
@@ -108,9 +109,14 @@ class SimSection(Section):
                          stop_on_collision=self.stop_on_collision, stop_on_goal=self.stop_on_goal)
 
 
+_GROUPS = ('a list of [name, size in [0, 64], level] groups after the preset\'s, e.g. '
+           '[["relay", 2, "relay"]]')
+
+
 class NetworkSection(Section):
     """A registered architecture preset built from group sizes; ``inputs`` (levels that get the
-    IR inputs) and ``connections`` ([target, source] level pairs) replace the preset's."""
+    IR inputs) and ``connections`` ([target, source] level pairs) replace the preset's, and
+    ``add_groups`` appends groups, in new levels or the preset's last."""
 
     connectivity: str = Field(default="hierarchical", description="an architecture")
     n_lower_hidden: int = Field(default=4, ge=0, le=64, description="an integer in [0, 64]")
@@ -123,17 +129,28 @@ class NetworkSection(Section):
         default=None, description="a list of [target level, source level] pairs")
     groups: dict[str, Annotated[int, Field(ge=0, le=64)]] = Field(
         default={}, description="sizes of a preset's further groups, e.g. {top = 2}")
+    add_groups: list[list[str | int]] = Field(
+        default=[], description=_GROUPS)
 
     @field_validator("connectivity")
     @classmethod
     def _connectivity(cls, v):
         return _registered(ARCHITECTURES, v)
 
+    @field_validator("add_groups")
+    @classmethod
+    def _add_groups(cls, v):
+        for g in v:
+            if not (len(g) == 3 and isinstance(g[0], str) and isinstance(g[2], str)
+                    and isinstance(g[1], int) and 0 <= g[1] <= 64):
+                raise ValueError(_GROUPS)
+        return v
+
     def architecture(self) -> Architecture:
         return Architecture.from_preset(
             self.connectivity, n_lower_hidden=self.n_lower_hidden, n_control=self.n_control,
             n_task=self.n_task, n_higher_hidden=self.n_higher_hidden, v_max=float(self.v_max),
-            inputs=self.inputs, connections=self.connections,
+            inputs=self.inputs, connections=self.connections, add_groups=self.add_groups,
             **{f"n_{name}": size for name, size in self.groups.items()})
 
 
@@ -148,6 +165,9 @@ class GenomeSection(Section):
                              description="[lo, hi] with 1 <= lo < hi")
     gamma_task0: list[float] = Field(default=[-10.0, 10.0], min_length=2, max_length=2,
                                      description=_PAIR)
+    block_ranges: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        default={}, description="[lo, hi] ranges of single genome blocks by name, in place of "
+                                "their kind's, e.g. {tau_relay = [30.0, 100.0]}")
     freeze: list[str] = Field(default=[], description="genome block names copied from --lower")
     seed: list[str] = Field(default=[], description="genome block names the initial population "
                                                     "takes from --lower (then evolved)")
@@ -160,8 +180,10 @@ class GenomeSection(Section):
         return v
 
     def ranges(self) -> dict[str, tuple]:
+        blocks = {name: (*r, "log") if name.startswith("tau_") else tuple(r)
+                  for name, r in self.block_ranges.items()}
         return {"weight": tuple(self.weight), "bias": tuple(self.bias),
-                "tau": (*self.tau, "log"), "gamma_task0": tuple(self.gamma_task0)}
+                "tau": (*self.tau, "log"), "gamma_task0": tuple(self.gamma_task0), **blocks}
 
 
 class GASection(Section):
@@ -294,7 +316,7 @@ def validate(data: dict, where: str) -> Config:
     except ValidationError as e:
         raise _first_error(e, Config, where) from None
     try:  # the maze's geometry too (overlapping corridors...): refused before anything is written
-        build_layout(cfg.maze.params())
+        maze = build_layout(cfg.maze.params())
     except MazeError as e:
         raise ConfigError(f"{where}: [maze] {e}") from None
     try:
@@ -307,6 +329,11 @@ def validate(data: dict, where: str) -> Config:
         task.check(cfg)
     except ValueError as e:
         raise ConfigError(f"{where}: {e}") from None
+    try:  # and the genome (a range for a block the network lacks...)
+        GenomeLayout(cfg.network.architecture(), task(cfg, maze).parameter_sets(),
+                     bits_per_param=cfg.genome.bits_per_param, ranges=cfg.genome.ranges())
+    except ValueError as e:
+        raise ConfigError(f"{where}: genome: {e}") from None
     return cfg
 
 

@@ -144,18 +144,20 @@ class Architecture:
     # ---------------------------------------------------------------- construction
     @classmethod
     def from_preset(cls, preset: str = "hierarchical", *, connections=None, inputs=None,
-                    **sizes) -> Architecture:
+                    add_groups=(), **sizes) -> Architecture:
         """A registered preset built from group sizes (``n_lower_hidden=4``, ...), with its
-        connections or IR-input levels optionally replaced."""
+        connections or IR-input levels optionally replaced, and ``add_groups`` ((name, size,
+        level) triples) appended after its groups, in its last level or in new ones."""
         try:
             make = ARCHITECTURES.get(preset)
         except RegistryError as e:
             raise ValueError(str(e)) from None
         arch = make(**sizes)
-        if connections is None and inputs is None:
+        if connections is None and inputs is None and not add_groups:
             return dataclasses.replace(arch, preset=preset)
         return dataclasses.replace(
             arch, preset=None,
+            neurons=arch.neurons + tuple(Group(str(n), s, str(lvl)) for n, s, lvl in add_groups),
             connections=arch.connections if connections is None else
             tuple((str(t), str(s)) for t, s in connections),
             inputs=arch.inputs if inputs is None else tuple(inputs))

@@ -5,7 +5,8 @@ parameter, plain binary, most significant bit first.  A parameter's integer leve
 q in [0, 2**bits - 1] maps linearly onto its range, ``lo + (hi - lo) * q / (2**bits - 1)``, or
 linearly in log space for ``scale="log"`` (tau); q = 0 gives ``lo`` and the top level ``hi``
 exactly.  Default ranges (ours): weights and biases [-5, 5], tau [1, 100] control steps (log),
-initial states of parameter sets (``gamma_task0``) [-10, 10].
+initial states of parameter sets (``gamma_task0``) [-10, 10].  ``ranges`` maps a kind, or one
+block's name (e.g. ``tau_relay``), to its range: a block's own range replaces its kind's.
 
 The genome holds only the free parameters, in named blocks (in this order):
 ``W_<target>_from_<source>`` for each connected level pair of the architecture,
@@ -105,19 +106,25 @@ class Block:
         return int(np.prod(self.shape))
 
 
-def _resolve_ranges(ranges: Mapping[str, Any] | None) -> dict[str, ParamRange]:
+def _as_range(v: Any) -> ParamRange:
+    if isinstance(v, ParamRange):
+        return v
+    if isinstance(v, Mapping):
+        return ParamRange(float(v["lo"]), float(v["hi"]), v.get("scale", "linear"))
+    return ParamRange(*v)
+
+
+def _resolve_ranges(ranges: Mapping[str, Any] | None, blocks: Sequence[str]) -> dict[str, ParamRange]:
+    """Kind -> range, defaults filled, and block name -> range for the blocks given one."""
     out = dict(DEFAULT_RANGES)
     for k, v in (ranges or {}).items():
-        if k not in DEFAULT_RANGES:
-            raise ValueError(f"ranges has unknown key {k!r}, expected some of {', '.join(DEFAULT_RANGES)}")
-        if isinstance(v, ParamRange):
-            out[k] = v
-        elif isinstance(v, Mapping):
-            out[k] = ParamRange(float(v["lo"]), float(v["hi"]), v.get("scale", "linear"))
-        else:
-            out[k] = ParamRange(*v)
-    if out["tau"].lo < 1.0:
-        raise ValueError(f"ranges 'tau' starts at {out['tau'].lo!r}, expected >= 1 (Euler, dt = 1 step)")
+        if k not in DEFAULT_RANGES and k not in blocks:
+            raise ValueError(f"ranges has unknown key {k!r}, expected a kind ({', '.join(DEFAULT_RANGES)}) "
+                             f"or a genome block ({', '.join(blocks)})")
+        out[k] = _as_range(v)
+    for k in ("tau", *(b for b in blocks if b.startswith("tau_") and b in out)):
+        if out[k].lo < 1.0:
+            raise ValueError(f"ranges {k!r} starts at {out[k].lo!r}, expected >= 1 (Euler, dt = 1 step)")
     return out
 
 
@@ -144,7 +151,6 @@ class GenomeLayout:
         if not (isinstance(bits_per_param, int) and 1 <= bits_per_param <= 16):
             raise ValueError(f"bits_per_param is {bits_per_param!r}, expected an integer in [1, 16]")
         self.bits_per_param = bits_per_param
-        self.ranges = _resolve_ranges(ranges)
         lv, n = arch.levels, arch.n
         size = {k: s.stop - s.start for k, s in lv.items()}
         biased: set[str] = set()
@@ -175,6 +181,7 @@ class GenomeLayout:
         for t in lv:
             specs.append((f"tau_{t}", "tau", "tau", (lv[t],), (size[t],)))
         specs += set_specs
+        self.ranges = _resolve_ranges(ranges, [sp[0] for sp in specs])
         self.set_names = tuple(sets)
         self._template = {"tau": np.ones(n), "theta": np.zeros(n), "W": np.zeros((n, n)),
                           "V": np.zeros((n, arch.n_inputs))}
@@ -193,13 +200,17 @@ class GenomeLayout:
                 continue
             nb = int(np.prod(shape)) * bits_per_param
             blocks.append(Block(name, kind, target, index, shape, offset, nb,
-                                self.ranges[kind].levels(bits_per_param)))
+                                self.range_of(name, kind).levels(bits_per_param)))
             offset += nb
         self.blocks: tuple[Block, ...] = tuple(blocks)
         self.n_bits = offset
         self.n_params = offset // bits_per_param
         self._shifts = np.arange(bits_per_param - 1, -1, -1, dtype=np.int64)  # MSB first
         self._powers = np.int64(1) << self._shifts
+
+    def range_of(self, block: str, kind: str) -> ParamRange:
+        """The decoding range of the block named ``block`` (its own, else its kind's)."""
+        return self.ranges.get(block, self.ranges[kind])
 
     def _copy_frozen(self, frozen: Controller, names: tuple[str, ...],
                      shapes: dict[str, tuple[int, ...]]) -> None:
@@ -267,7 +278,7 @@ class GenomeLayout:
                 raise ValueError(f"block {blk.name!r} has shape {x.shape} or non-finite values, "
                                  f"expected finite values of shape {blk.shape}")
             start = blk.offset // b
-            q[start:start + blk.size] = self.ranges[blk.kind].quantise(x.ravel(), b)
+            q[start:start + blk.size] = self.range_of(blk.name, blk.kind).quantise(x.ravel(), b)
         return ((q[:, None] >> self._shifts) & 1).astype(np.uint8).ravel()
 
     def seed(self, population: np.ndarray, controller: Controller, names: Sequence[str]
@@ -287,7 +298,7 @@ class GenomeLayout:
             if x.shape != blk.shape:
                 raise ValueError(f"the seeding controller's block {name!r} has shape {x.shape}, "
                                  f"this genome's {blk.shape}")
-            q = self.ranges[blk.kind].quantise(x.ravel(), b)
+            q = self.range_of(blk.name, blk.kind).quantise(x.ravel(), b)
             out[:, blk.offset:blk.offset + blk.n_bits] = \
                 ((q[:, None] >> self._shifts) & 1).astype(np.uint8).ravel()
         return out
@@ -304,7 +315,7 @@ class GenomeLayout:
         """One line per block: name, shape, range, scale, bit offset, bits; then the total."""
         lines = [f"{'block':26} {'shape':9} {'range':14} {'scale':6} {'offset':>6} {'bits':>5}"]
         for blk in self.blocks:
-            r = self.ranges[blk.kind]
+            r = self.range_of(blk.name, blk.kind)
             lines.append(f"{blk.name:26} {str(blk.shape):9} {f'[{r.lo:g}, {r.hi:g}]':14} {r.scale:6} "
                          f"{blk.offset:6d} {blk.n_bits:5d}")
         frozen = f", frozen: {', '.join(self.frozen_blocks)}" if self.frozen_info else ""

@@ -1,11 +1,13 @@
 """The beyond-the-paper experiments are config files (examples/beyond/): each loads, builds
 the network and the maze it names, and evolves on a tiny budget; their new mechanisms
 (several corridor scales, a third level) do what their configs say."""
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from evolve.beyond import Study
 from evolve.config import load_config
 from evolve.evaluate import EVOLVE, Evaluator, trial_table
 from evolve.pool import SerialPool
@@ -45,6 +47,36 @@ def test_the_named_mechanisms():
     assert ("higher", "lower") in arch["bottom-up-lower"].connections
     assert arch["third-level"].n == arch["two-level-same-neurons"].n == 16
     assert "top" in arch["third-level"].levels
+
+
+def test_the_low_pass_relay_is_slow_and_the_only_path_up():
+    cfg = tiny(ROOT / "examples" / "beyond" / "bottom-up-lowpass.toml")
+    layout = Evaluator(cfg, LOWER).layout
+    arch = layout.architecture
+    assert [(t, s) for t, s in arch.connections if "relay" in (t, s)] == [
+        ("relay", "lower"), ("higher", "relay")]
+    assert ("higher", "lower") not in arch.connections and arch.inputs == ("lower",)
+    genomes = np.random.default_rng(0).integers(0, 2, (200, layout.n_bits), dtype=np.uint8)
+    tau = layout.decode_population(genomes)["tau"]
+    relay, higher = tau[:, arch.levels["relay"]], tau[:, arch.levels["higher"]]
+    assert relay.min() >= 30 and relay.max() <= 100 and relay.min() < 35 and relay.max() > 95
+    assert higher.min() < 2 and higher.max() > 95  # the rest keep the kind's range, [1, 100]
+
+
+def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):
+    lower = tmp_path / "study" / "exp2" / "seed1" / "lower.json"
+    lower.parent.mkdir(parents=True)
+    shutil.copy(ROOT / "examples" / "tmaze" / "best.json", lower)
+    (tmp_path / "beyond").mkdir()
+    path = Study(tmp_path / "beyond", tmp_path / "study").merged("sixteen-goals",
+                                                                  "bottom-up-lowpass")
+    cfg = load_config(path)
+    assert cfg.experiment.name == "sixteen-goals-bottom-up-lowpass"
+    assert cfg.maze.name == "depth4" and cfg.fitness.task_sets == 24
+    assert ("higher", "relay") in cfg.network.architecture().connections
+    assert cfg.genome.block_ranges == {"tau_relay": [30.0, 100.0]}
+    assert cfg.genome.freeze == load_config(ROOT / "examples" / "beyond" /
+                                            "sixteen-goals.toml").genome.freeze
 
 
 def test_multiscale_trials_run_at_each_scale_and_count_a_goal_only_at_both():

@@ -23,6 +23,12 @@ def test_named_configs_load(name):
     ("[ga]\npopulation = 8\n", r"missing experiment\.kind"),
     ("", "empty config"),
     ("[experiment\nkind=", "not valid TOML"),
+    ("[experiment]\nkind = 'tmaze'\n[network]\nadd_groups = [['relay', '2', 'relay']]\n",
+     r"network\.add_groups = \[\['relay', '2', 'relay'\]\] is invalid; expected .*\[name, size"),
+    ("[experiment]\nkind = 'tmaze'\n[network]\nadd_groups = [['relay', 2, 'lower']]\n",
+     r"level 'lower' is split"),
+    ("[experiment]\nkind = 'tmaze'\n[genome]\nblock_ranges = {tau_relay = [30.0, 100.0]}\n",
+     r"unknown key 'tau_relay'.*genome block"),
 ])
 def test_bad_configs_are_refused_by_name(tmp_path, text, match):
     path = tmp_path / "bad.toml"

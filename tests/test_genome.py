@@ -135,6 +135,24 @@ def test_configurable_ranges():
         GenomeLayout(ARCH, EIGHT_GOAL_SETS, ranges={"tau": (0.5, 10, "log")})
 
 
+def test_a_block_s_own_range_replaces_its_kind_s():
+    layout = GenomeLayout(ARCH, EIGHT_GOAL_SETS, ranges={"tau_higher": (20, 80, "log"),
+                                                       "W_control_from_higher": (-1, 1)})
+    lv = ARCH.levels
+    for bits, (tau_hi, w_hi) in ((np.zeros(layout.n_bits, np.uint8), (20, -1)),
+                                 (np.ones(layout.n_bits, np.uint8), (80, 1))):
+        p = layout.decode(bits)
+        assert np.all(p["tau"][lv["higher"]] == tau_hi)
+        assert np.all(p["W"][lv["control"], lv["higher"]] == w_hi)
+        assert np.all(np.abs(p["tau"][lv["control"]]) == (1 if tau_hi == 20 else 100))
+        assert np.all(np.abs(p["W"][lv["higher"], lv["control"]]) == 5)
+    assert layout.encode(layout.decode(np.ones(layout.n_bits, np.uint8))).all()
+    with pytest.raises(ValueError, match="unknown key 'tau_top'.*genome block.*tau_higher"):
+        GenomeLayout(ARCH, EIGHT_GOAL_SETS, ranges={"tau_top": (20, 80, "log")})
+    with pytest.raises(ValueError, match="'tau_higher' starts at 0.5"):
+        GenomeLayout(ARCH, EIGHT_GOAL_SETS, ranges={"tau_higher": (0.5, 10, "log")})
+
+
 def test_bad_genomes_refused():
     layout = GenomeLayout(EXP1_ARCH, TMAZE_SETS)
     with pytest.raises(ValueError, match=r"expected \(1040,\)"):

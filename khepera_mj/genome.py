@@ -121,7 +121,10 @@ def _resolve_ranges(ranges: Mapping[str, Any] | None, blocks: Sequence[str]) -> 
         if k not in DEFAULT_RANGES and k not in blocks:
             raise ValueError(f"ranges has unknown key {k!r}, expected a kind ({', '.join(DEFAULT_RANGES)}) "
                              f"or a genome block ({', '.join(blocks)})")
-        out[k] = _as_range(v)
+        try:
+            out[k] = _as_range(v)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"ranges {k!r}: {e}") from None
     for k in ("tau", *(b for b in blocks if b.startswith("tau_") and b in out)):
         if out[k].lo < 1.0:
             raise ValueError(f"ranges {k!r} starts at {out[k].lo!r}, expected >= 1 (Euler, dt = 1 step)")

@@ -29,6 +29,8 @@ def test_named_configs_load(name):
      r"level 'lower' is split"),
     ("[experiment]\nkind = 'tmaze'\n[genome]\nblock_ranges = {tau_relay = [30.0, 100.0]}\n",
      r"unknown key 'tau_relay'.*genome block"),
+    ("[experiment]\nkind = 'tmaze'\n[genome]\nblock_ranges = {tau_control = [30.0, 3.0]}\n",
+     r"genome: ranges 'tau_control': range \[30.0, 3.0\] must be finite with lo < hi"),
 ])
 def test_bad_configs_are_refused_by_name(tmp_path, text, match):
     path = tmp_path / "bad.toml"

@@ -47,6 +47,9 @@ def test_the_named_mechanisms():
     assert ("higher", "lower") in arch["bottom-up-lower"].connections
     assert arch["third-level"].n == arch["two-level-same-neurons"].n == 16
     assert "top" in arch["third-level"].levels
+    assert arch["multiscale-lowpass"] == arch["bottom-up-lowpass"]
+    fitness = {p.stem: load_config(p).fitness for p in CONFIGS}
+    assert fitness["multiscale-lowpass"] == fitness["multiscale"]
 
 
 def test_the_low_pass_relay_is_slow_and_the_only_path_up():

@@ -276,6 +276,11 @@ def summarize(st: Study) -> dict:
     return summary
 
 
+def _seeds(r: dict) -> str:
+    n = len(r["seeds"])
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def format_summary(summary: dict) -> str:
     lines = []
     for name, by_g in summary.get("retention", {}).items():
@@ -283,15 +288,15 @@ def format_summary(summary: dict) -> str:
             lines.append(f"retention, {name}, generation {g}: stable goals "
                          f"{fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
                          f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
-                         f"{fmt_range(r['kept_x3'], '.0%')} ({len(r['seeds'])} seeds)")
+                         f"{fmt_range(r['kept_x3'], '.0%')} ({_seeds(r)})")
     for depth, r in summary.get("boundary_dimension", {}).items():
         lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'])} (smooth "
                      f"{fmt_range(r['smooth'])}, shuffled {fmt_range(r['shuffled'])}; "
-                     f"{len(r['seeds'])} seeds)")
+                     f"{_seeds(r)})")
     for folder, by_g in summary.get("goals", {}).items():
         for g, r in by_g.items():
             split = (f", top level choosing the first two turns {fmt_range(r['top_level_split'])}"
                      if "top_level_split" in r else "")
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
-                         f"{fmt_range(r['stable_goals'])}{split} ({len(r['seeds'])} seeds)")
+                         f"{fmt_range(r['stable_goals'])}{split} ({_seeds(r)})")
     return "\n".join(lines) or "nothing of the study is done yet"

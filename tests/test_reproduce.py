@@ -187,6 +187,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                 "--shrink", "100")
     assert r.stdout.startswith("retention, baseline, generation 50: stable goals")
     assert re.search(r"stable sets kept at scale 1\.5 \d+% \(\d+%-\d+%\), 2 \d+%", r.stdout)
+    assert "(1 seed)" in r.stdout and "seeds)" not in r.stdout
 
 
 def test_the_third_level_split_by_hand():

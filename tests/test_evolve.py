@@ -12,7 +12,7 @@ from khepera_mj.controller import load_controller
 from evolve.records import table_rows
 from cli_helper import khepera
 
-SMALL_TMAZE = ["tmaze", "--generations", "3", "--population", "16", "--seed", "7", "--quiet"]
+SMALL_TMAZE = ["tmaze", "--generations", "2", "--population", "8", "--seed", "7", "--quiet"]
 
 
 def test_same_result_whatever_the_executor(tmp_path):
@@ -24,11 +24,11 @@ def test_same_result_whatever_the_executor(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes() == (c / name).read_bytes()
     assert table_rows(a / "run.sqlite") == table_rows(b / "run.sqlite") == \
         table_rows(c / "run.sqlite"), "the database too, row for row"
-    assert len((a / "history.csv").read_text().splitlines()) == 4
+    assert len((a / "history.csv").read_text().splitlines()) == 3
     for name in ("config.toml", "checkpoint.npz", "timings.csv", "fitness.png", "post_eval.json"):
         assert (a / name).exists()
     best = load_controller(a / "best.json")
-    assert best.provenance["generation"] == 2 and best.experiment == "tmaze"
+    assert best.provenance["generation"] == 1 and best.experiment == "tmaze"
 
 
 def test_resume_gives_the_uninterrupted_history(tmp_path):

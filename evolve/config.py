@@ -320,7 +320,7 @@ def validate(data: dict, where: str) -> Config:
     except MazeError as e:
         raise ConfigError(f"{where}: [maze] {e}") from None
     try:
-        cfg.network.architecture()
+        arch = cfg.network.architecture()
     except ValidationError as e:
         raise _first_error(e, Config, where) from None
     except ValueError as e:
@@ -330,7 +330,7 @@ def validate(data: dict, where: str) -> Config:
     except ValueError as e:
         raise ConfigError(f"{where}: {e}") from None
     try:  # and the genome (a range for a block the network lacks...)
-        GenomeLayout(cfg.network.architecture(), task(cfg, maze).parameter_sets(),
+        GenomeLayout(arch, task(cfg, maze).parameter_sets(),
                      bits_per_param=cfg.genome.bits_per_param, ranges=cfg.genome.ranges())
     except ValueError as e:
         raise ConfigError(f"{where}: genome: {e}") from None

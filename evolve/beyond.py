@@ -9,8 +9,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200; then bottom-up-lower,
-     bottom-up-lowpass, bottom-up-ir, multiscale and multiscale-lowpass, seeds 1-5, all five
-     to generation 50, then all five to 100 (VARIANT/seedS, post-evaluated at each), each
+     bottom-up-lowpass, bottom-up-ir, multiscale, multiscale-lowpass and multiscale-tiebreak,
+     seeds 1-5, all six to generation 50, then all six to 100 (VARIANT/seedS, post-evaluated at each), each
      analysed at each mark as it gets there; in retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
@@ -42,7 +42,7 @@ from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, s
 from evolve.run import RunError
 
 VARIANTS = ("bottom-up-lower", "bottom-up-lowpass", "bottom-up-ir", "multiscale",
-            "multiscale-lowpass")
+            "multiscale-lowpass", "multiscale-tiebreak")
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 

@@ -231,6 +231,11 @@ class GoalSettings(FitnessSection):
         default=[1.0], min_length=1,
         description="corridor-length scales the trials cycle through (trial t in scale "
                     "t mod len); a goal counts only if every scale reaches it")
+    partial_credit: float = Field(
+        default=0.0, ge=0, le=1,
+        description="a fraction in [0, 1]: with several scales, the share of the reward a set "
+                    "earns for each trial reaching a goal it does not reach at every scale "
+                    "(0: nothing); below 1 / (trials x goals) it only breaks ties")
 
 
 class GoalOutcome:
@@ -271,6 +276,7 @@ class EightGoalTask(TreeMazeTask):
         self.labels = layout.goal_labels
         self.stable_fraction = cfg.post_eval.stable_fraction
         self.scales = list(f.scales)
+        self.partial_credit = f.partial_credit
         if len(self.scales) > 1:  # the run's maze with its lengths scaled, trials as long
             self.mazes = [(enlarged(layout.params, s) if s != 1.0 else layout.params,
                            int(round(self.steps * s))) for s in self.scales]
@@ -296,20 +302,25 @@ class EightGoalTask(TreeMazeTask):
     def observer(self, epochs: np.ndarray) -> GoalOutcome:
         return GoalOutcome(self.labels)
 
-    def reward_table(self, individual, epoch, res, n) -> np.ndarray:
+    def reward_table(self, individual, epoch, res, n) -> tuple[np.ndarray, np.ndarray]:
         """R[p, g, i]: reward individual p got for goal g from task set i, summed over trials;
-        with several scales, 0 unless set i reached g at every scale."""
+        with several scales, 0 unless set i reached g at every scale. Beside it the same sum
+        where set i reached g at some scales only (``partial_credit`` of it is paid)."""
         m = np.asarray(res.get("maze_index", np.zeros(len(individual), dtype=int)))
         table = np.zeros((n, len(self.labels), self.n_epochs, len(self.scales)))
         hit = res["goal_index"] >= 0
         np.add.at(table, (individual[hit], res["goal_index"][hit], epoch[hit], m[hit]),
                   self.reward)
-        return table.sum(axis=3) * (table > 0).all(axis=3)
+        every = (table > 0).all(axis=3)
+        return table.sum(axis=3) * every, table.sum(axis=3) * ~every
 
     def fitness(self, individual, epoch, res, n) -> tuple[np.ndarray, dict]:
-        table = self.reward_table(individual, epoch, res, n)
+        table, partial = self.reward_table(individual, epoch, res, n)
         best_per_goal = table.max(axis=2)  # (P, goals)
         fit = best_per_goal.sum(axis=1)
+        if self.partial_credit:  # a goal's best partial set, for the goals no set reaches fully
+            fit = fit + self.partial_credit * np.where(
+                best_per_goal > 0, 0.0, partial.max(axis=2)).sum(axis=1)
         best = int(np.argsort(-fit, kind="stable")[0])
         measures = {"best_goals_found": int((best_per_goal[best] > 0).sum()),
                     "best_goals_every_trial": int(

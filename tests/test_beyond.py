@@ -50,6 +50,7 @@ def test_the_named_mechanisms():
     assert arch["multiscale-lowpass"] == arch["bottom-up-lowpass"]
     fitness = {p.stem: load_config(p).fitness for p in CONFIGS}
     assert fitness["multiscale-lowpass"] == fitness["multiscale"]
+    assert fitness["multiscale"].partial_credit == 0 < fitness["multiscale-tiebreak"].partial_credit
 
 
 def test_the_low_pass_relay_is_slow_and_the_only_path_up():
@@ -96,6 +97,23 @@ def test_multiscale_trials_run_at_each_scale_and_count_a_goal_only_at_both():
             "unstable": np.zeros(4, bool)}
     fit, _ = ev.task.fitness(np.zeros(4, int), np.array([0, 0, 1, 1]), fake, 1)
     assert fit.tolist() == [2.0]
+
+
+def test_multiscale_tiebreak_pays_a_goal_reached_at_one_scale_less_than_any_goal_at_both():
+    task = Evaluator(tiny(ROOT / "examples" / "beyond" / "multiscale-tiebreak.toml"),
+                     LOWER).task
+    # individual 0 as above; individual 1: set 0 reaches goal 3 at scale 1 and goal 3 at 2
+    fake = {"goal_index": np.array([3, -1, 5, 5, 3, 3, -1, -1]),
+            "maze_index": np.array([0, 1, 0, 1, 0, 1, 0, 1]), "unstable": np.zeros(8, bool)}
+    individual, epoch = np.repeat([0, 1], 4), np.tile([0, 0, 1, 1], 2)
+    fit, measures = task.fitness(individual, epoch, fake, 2)
+    assert fit.tolist() == pytest.approx([2.05, 2.0])  # goal 3 at one scale: a tie-break
+    assert measures["best_goals_found"] == 1  # counted only where every scale reaches it
+    # a goal reached at both scales outweighs every goal at one scale: 8 x 0.05 < 2
+    assert task.partial_credit * len(task.labels) * (task.trials - 1) < 2 * task.reward
+    # the goal a set reaches at both scales takes no partial credit from another set
+    fake["goal_index"] = np.array([5, -1, 5, 5, 3, 3, -1, -1])
+    assert task.fitness(individual, epoch, fake, 2)[0].tolist() == [2.0, 2.0]
 
 
 def test_the_third_level_selects_both_sets_per_epoch():

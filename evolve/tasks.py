@@ -289,6 +289,9 @@ class EightGoalTask(TreeMazeTask):
     def check(cls, cfg: "Config") -> None:
         if cfg.network.n_task < 1:
             raise ValueError("network.n_task = 0; eight-goal needs task neurons (>= 1)")
+        if cfg.fitness.partial_credit and len(cfg.fitness.scales) < 2:
+            raise ValueError("fitness.partial_credit pays goals reached at some scales only; "
+                             "give fitness.scales two or more, or leave partial_credit out")
 
     def parameter_sets(self) -> dict[str, int]:
         return {"gamma_task0_sets": self.n_epochs}

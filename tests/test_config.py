@@ -31,6 +31,8 @@ def test_named_configs_load(name):
      r"unknown key 'tau_relay'.*genome block"),
     ("[experiment]\nkind = 'tmaze'\n[genome]\nblock_ranges = {tau_control = [30.0, 3.0]}\n",
      r"genome: ranges 'tau_control': range \[30.0, 3.0\] must be finite with lo < hi"),
+    ("[experiment]\nkind = 'eight-goal'\n[fitness]\npartial_credit = 0.05\n",
+     r"partial_credit .* give fitness\.scales two or more"),
 ])
 def test_bad_configs_are_refused_by_name(tmp_path, text, match):
     path = tmp_path / "bad.toml"

@@ -17,8 +17,9 @@ a mark before any goes past it, so that a study stopped early has whole rows:
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
   4. sixteen-goals seeds 1-3 on to 200
   5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100
-  6. the best retention variant (the highest median fraction kept at scale 2, then the most
-     median stable goals) seeds 1-5 on to 200, and its retention at 200
+  6. the best retention variant (one that meets the target at 100, then the highest median
+     fraction kept at scale 2, then the most median stable goals) seeds 1-5 on to 200, and
+     its retention at 200
   7. the sixteen-goals seed with the most stable goals at 200 on to 500
   8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
   9. its seed with the most stable goals at 200 on to 500
@@ -41,6 +42,7 @@ from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError
 
+TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
 VARIANTS = ("bottom-up-lower", "bottom-up-lowpass", "bottom-up-ir", "multiscale",
             "multiscale-lowpass", "multiscale-tiebreak")
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
@@ -118,11 +120,15 @@ class Study:
                             self.out / "retention" / f"{name}-seed{s}-gen{generations}")
 
     def best_variant(self) -> str:
+        """The variant that meets the retention target at 100 (median kept at scale 2 >=
+        ``TARGET_KEPT``, median stable goals >= ``TARGET_STABLE``), then with the highest
+        median kept, then the most median stable goals, then by name."""
         def key(v):
             rs = [self.retention(v, self.out / v / f"seed{s}", s, 100) for s in self.seeds]
-            kept = [r["scales"]["2"]["fraction"] if "scales" in r else 0.0 for r in rs]
-            stable = [self.post(v, s, 100)["stable_goals"] for s in self.seeds]
-            return statistics.median(kept), statistics.median(stable), v
+            kept = statistics.median(r["scales"]["2"]["fraction"] if "scales" in r else 0.0
+                                     for r in rs)
+            stable = statistics.median(self.post(v, s, 100)["stable_goals"] for s in self.seeds)
+            return kept >= TARGET_KEPT and stable >= TARGET_STABLE, kept, stable, v
         return max(VARIANTS, key=key)
 
     def carry_best(self, experiment, folder: str, seeds, generations: int) -> None:

@@ -1,13 +1,14 @@
 """The beyond-the-paper experiments are config files (examples/beyond/): each loads, builds
 the network and the maze it names, and evolves on a tiny budget; their new mechanisms
 (several corridor scales, a third level) do what their configs say."""
+import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from evolve.beyond import Study
+from evolve.beyond import VARIANTS, Study
 from evolve.config import load_config
 from evolve.evaluate import EVOLVE, Evaluator, trial_table
 from evolve.pool import SerialPool
@@ -123,3 +124,28 @@ def test_the_third_level_selects_both_sets_per_epoch():
     select = task.controller_args(np.arange(4))["select"]
     assert select["gamma_top0_sets"].tolist() == [0, 0, 1, 1]
     assert select["gamma_task0_sets"].tolist() == [0, 1, 0, 1]
+
+
+def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tmp_path):
+    lower = tmp_path / "study" / "exp2" / "seed1" / "lower.json"
+    lower.parent.mkdir(parents=True)
+    shutil.copy(ROOT / "examples" / "tmaze" / "best.json", lower)
+    st = Study(tmp_path / "beyond", tmp_path / "study", seeds=3)
+    # kept at scale 2 and stable goals of seeds 1-3 at generation 100, as the stage writes them
+    rows = {"multiscale": ([1.0, 1.0, 1.0], [4, 4, 5]),  # keeps all, too few goals
+            "multiscale-tiebreak": ([0.9, 0.8, 0.5], [6, 7, 3]),  # median 0.8 and 6: the target
+            "bottom-up-lowpass": ([0.1, 0.0, 0.0], [8, 8, 8])}
+    for v in VARIANTS:
+        kept, stable = rows.get(v, ([0.0] * 3, [0] * 3))
+        for s, (k, n) in enumerate(zip(kept, stable), 1):
+            run = st.out / v / f"seed{s}"
+            run.mkdir(parents=True)
+            (run / "best_gen100.json").write_text("{}")
+            (run / "post_eval_gen100.json").write_text(json.dumps({"stable_goals": n}))
+            (st.out / "retention").mkdir(exist_ok=True)
+            (st.out / "retention" / f"{v}-seed{s}-gen100.json").write_text(json.dumps(
+                {"scales": {"2": {"fraction": k}}}))
+    assert st.best_variant() == "multiscale-tiebreak"
+    (st.out / "retention" / "multiscale-tiebreak-seed2-gen100.json").write_text(json.dumps(
+        {"scales": {"2": {"fraction": 0.7}}}))  # median 0.7: none meets it; the most kept
+    assert st.best_variant() == "multiscale"

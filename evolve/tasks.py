@@ -234,7 +234,7 @@ class GoalSettings(FitnessSection):
     partial_credit: float = Field(
         default=0.0, ge=0, le=1,
         description="a fraction in [0, 1]: with several scales, the share of the reward a set "
-                    "earns for each trial reaching a goal it does not reach at every scale "
+                    "earns for each trial reaching a goal that no set reaches at every scale "
                     "(0: nothing); below 1 / (trials x goals) it only breaks ties")
 
 

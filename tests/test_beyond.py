@@ -103,7 +103,7 @@ def test_multiscale_trials_run_at_each_scale_and_count_a_goal_only_at_both():
 def test_multiscale_tiebreak_pays_a_goal_reached_at_one_scale_less_than_any_goal_at_both():
     task = Evaluator(tiny(ROOT / "examples" / "beyond" / "multiscale-tiebreak.toml"),
                      LOWER).task
-    # individual 0 as above; individual 1: set 0 reaches goal 3 at scale 1 and goal 3 at 2
+    # individual 0 as above; individual 1: set 0 reaches goal 3 at both scales
     fake = {"goal_index": np.array([3, -1, 5, 5, 3, 3, -1, -1]),
             "maze_index": np.array([0, 1, 0, 1, 0, 1, 0, 1]), "unstable": np.zeros(8, bool)}
     individual, epoch = np.repeat([0, 1], 4), np.tile([0, 0, 1, 1], 2)

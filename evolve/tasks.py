@@ -314,8 +314,8 @@ class EightGoalTask(TreeMazeTask):
         hit = res["goal_index"] >= 0
         np.add.at(table, (individual[hit], res["goal_index"][hit], epoch[hit], m[hit]),
                   self.reward)
-        every = (table > 0).all(axis=3)
-        return table.sum(axis=3) * every, table.sum(axis=3) * ~every
+        every, total = (table > 0).all(axis=3), table.sum(axis=3)
+        return total * every, total * ~every
 
     def fitness(self, individual, epoch, res, n) -> tuple[np.ndarray, dict]:
         table, partial = self.reward_table(individual, epoch, res, n)

@@ -68,13 +68,17 @@ def test_the_low_pass_relay_is_slow_and_the_only_path_up():
     assert higher.min() < 2 and higher.max() > 95  # the rest keep the kind's range, [1, 100]
 
 
-def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):
+def bare_study(tmp_path, **options):
+    """A Study over a study folder that has only its lower level (no runs)."""
     lower = tmp_path / "study" / "exp2" / "seed1" / "lower.json"
     lower.parent.mkdir(parents=True)
     shutil.copy(ROOT / "examples" / "tmaze" / "best.json", lower)
     (tmp_path / "beyond").mkdir()
-    path = Study(tmp_path / "beyond", tmp_path / "study").merged("sixteen-goals",
-                                                                  "bottom-up-lowpass")
+    return Study(tmp_path / "beyond", tmp_path / "study", **options)
+
+
+def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):
+    path = bare_study(tmp_path).merged("sixteen-goals", "bottom-up-lowpass")
     cfg = load_config(path)
     assert cfg.experiment.name == "sixteen-goals-bottom-up-lowpass"
     assert cfg.maze.name == "depth4" and cfg.fitness.task_sets == 24
@@ -127,10 +131,8 @@ def test_the_third_level_selects_both_sets_per_epoch():
 
 
 def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tmp_path):
-    lower = tmp_path / "study" / "exp2" / "seed1" / "lower.json"
-    lower.parent.mkdir(parents=True)
-    shutil.copy(ROOT / "examples" / "tmaze" / "best.json", lower)
-    st = Study(tmp_path / "beyond", tmp_path / "study", seeds=3)
+    st = bare_study(tmp_path, seeds=3)
+    (st.out / "retention").mkdir()
     # kept at scale 2 and stable goals of seeds 1-3 at generation 100, as the stage writes them
     rows = {"multiscale": ([1.0, 1.0, 1.0], [4, 4, 5]),  # keeps all, too few goals
             "multiscale-tiebreak": ([0.9, 0.8, 0.5], [6, 7, 3]),  # median 0.8 and 6: the target
@@ -142,7 +144,6 @@ def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tm
             run.mkdir(parents=True)
             (run / "best_gen100.json").write_text("{}")
             (run / "post_eval_gen100.json").write_text(json.dumps({"stable_goals": n}))
-            (st.out / "retention").mkdir(exist_ok=True)
             (st.out / "retention" / f"{v}-seed{s}-gen100.json").write_text(json.dumps(
                 {"scales": {"2": {"fraction": k}}}))
     assert st.best_variant() == "multiscale-tiebreak"

@@ -9,9 +9,10 @@ a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200; then multiscale,
-     multiscale-tiebreak, multiscale-lowpass, bottom-up-lowpass, bottom-up-ir and
-     bottom-up-lower (those nearest the target first), seeds 1-5, all six to generation 50,
-     then all six to 100 (VARIANT/seedS, post-evaluated at each), each
+     multiscale-from-baseline (whose genomes start as the baseline's best at generation 50 of
+     their seed), multiscale-tiebreak, multiscale-lowpass, bottom-up-lowpass, bottom-up-ir
+     and bottom-up-lower (those nearest the target first), seeds 1-5, all seven to generation
+     50, then all seven to 100 (VARIANT/seedS, post-evaluated at each), each
      analysed at each mark as it gets there; in retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
@@ -23,6 +24,7 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      its retention at 200
   7. the sixteen-goals seed with the most stable goals at 200 on to 500
   8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
+     (a seeded variant's seed S starting from sixteen-goals seed S's best at generation 50)
   9. its seed with the most stable goals at 200 on to 500
 
 ``--shrink N`` divides every generation count by N (at least 1) to try the pipeline; with
@@ -44,8 +46,10 @@ from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, s
 from evolve.run import RunError
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
-VARIANTS = ("multiscale", "multiscale-tiebreak", "multiscale-lowpass", "bottom-up-lowpass",
-            "bottom-up-ir", "bottom-up-lower")  # stage 1's order: nearest the target first
+VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-tiebreak",
+            "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
+            "bottom-up-lower")  # stage 1's order: nearest the target first
+SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 
@@ -82,14 +86,30 @@ class Study:
     def config(self, name: str) -> Path:
         return self.configs / f"{name}.toml"
 
-    def evolve(self, experiment, folder: str, seeds, generations: int, marks=()) -> None:
-        """Every seed of ``folder`` to each mark in turn (marks and ``generations`` unshrunk)."""
+    def evolve(self, experiment, folder: str, seeds, generations: int, marks=(),
+               top_down: Path | None = None) -> None:
+        """Every seed of ``folder`` to each mark in turn (marks and ``generations`` unshrunk).
+        A config that seeds its genomes (``genome.seed``) starts each seed from the best
+        controller at generation ``SEED_FROM`` of that seed's top-down run in ``top_down``
+        (default the study's experiment 2)."""
         marks = sorted({self.g(m) for m in (*marks, generations)})
+        seeded = bool(load_config(experiment).genome.seed)
         for m in marks:
             for s in seeds:
+                lower = self.start(experiment, top_down, s) if seeded else self.lower
                 evolve_marks(experiment, self.out / folder / f"seed{s}", m, s, self.pools,
-                             self.quiet, self.lower, tuple(marks), self.population,
+                             self.quiet, lower, tuple(marks), self.population,
                              self.trial_steps, tag="beyond")
+
+    def start(self, experiment, top_down: Path | None, s: int) -> Path:
+        """The controller a seeded config's seed ``s`` starts from."""
+        run = (top_down or self.study / "exp2") / f"seed{s}"
+        path = run / f"best_gen{self.g(SEED_FROM)}.json"
+        if not path.exists():
+            raise RunError(f"{path}: missing; {Path(experiment).stem} starts from its top-down "
+                           f"run's best at generation {self.g(SEED_FROM)}: take {run} that far "
+                           f"first")
+        return path
 
     def analyse(self, kind: str, controller: Path | None, stem: Path, **options) -> dict | None:
         """An analysis of one kept controller, written to STEM.json and STEM.png once; None
@@ -132,12 +152,13 @@ class Study:
             return kept >= TARGET_KEPT and stable >= TARGET_STABLE, kept, stable, v
         return max(VARIANTS, key=key)
 
-    def carry_best(self, experiment, folder: str, seeds, generations: int) -> None:
+    def carry_best(self, experiment, folder: str, seeds, generations: int,
+                   top_down: Path | None = None) -> None:
         """The seed of ``folder`` with the most stable goals at 200 (then the most goals found,
         then the lowest seed) on to ``generations``."""
         at200 = {s: self.post(folder, s, 200) for s in seeds}
         top = max(seeds, key=lambda s: (at200[s]["stable_goals"], at200[s]["goals_found"], -s))
-        self.evolve(experiment, folder, [top], generations, marks=(50, 200))
+        self.evolve(experiment, folder, [top], generations, marks=(50, 200), top_down=top_down)
 
     def merged(self, base: str, variant: str) -> Path:
         """``base``'s config with ``variant``'s changes to the network, genome and fitness
@@ -189,9 +210,10 @@ def beyond(out: Path, study: Path, **options) -> dict:
     # 7. the best sixteen-goals seed to 500
     st.carry_best(st.config("sixteen-goals"), "sixteen-goals", three, 500)
     # 8., 9. sixteen goals with the best variant's changes to 200, its best seed to 500
-    merged = st.merged("sixteen-goals", best)
-    st.evolve(merged, f"sixteen-goals-{best}", three, 200, marks=(50,))
-    st.carry_best(merged, f"sixteen-goals-{best}", three, 500)
+    # (a seeded variant's sixteen-goals twin starts from the sixteen-goals run of its seed)
+    merged, top_down = st.merged("sixteen-goals", best), st.out / "sixteen-goals"
+    st.evolve(merged, f"sixteen-goals-{best}", three, 200, marks=(50,), top_down=top_down)
+    st.carry_best(merged, f"sixteen-goals-{best}", three, 500, top_down=top_down)
     return summarize(st)
 
 

@@ -296,7 +296,12 @@ class GenomeLayout:
             if blk is None:
                 raise ValueError(f"seed block {name!r} is not a free block of this genome "
                                  f"({', '.join(by_name)})")
-            target, index = _block_index(controller.architecture, name)
+            if blk.target == blk.name:  # a parameter set: the controller's own, by its name
+                if name not in controller.parameters:
+                    raise ValueError(f"the seeding controller has no parameter set {name!r}")
+                target, index = name, blk.index
+            else:
+                target, index = _block_index(controller.architecture, name)
             x = np.asarray(controller.parameters[target], dtype=np.float64)[index]
             if x.shape != blk.shape:
                 raise ValueError(f"the seeding controller's block {name!r} has shape {x.shape}, "

@@ -28,16 +28,38 @@ def tiny(path):
                        fitness={"steps": 40, **sets}, post_eval={"trials": 1})
 
 
+def tiny_run(cfg, out, lower=LOWER):
+    run = Run(cfg, out, lower=lower)
+    run.evolve(SerialPool())
+    return run
+
+
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_each_config_evolves_on_a_tiny_budget(path, tmp_path):
     cfg = tiny(path)
-    run = Run(cfg, tmp_path / "run", lower=LOWER)
-    run.evolve(SerialPool())
+    lower = LOWER
+    if cfg.genome.seed:  # its genomes start from a top-down run's best: a tiny one here
+        top_down = tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml")
+        lower = tiny_run(top_down, tmp_path / "top-down").best_controller()
+    run = tiny_run(cfg, tmp_path / "run", lower)
     post = run.post_evaluate()
     assert len(run.history) == 1 and "stable_goals" in post
     best = run.best_controller()
     assert best.architecture == cfg.network.architecture()
     assert set(best.sets) == set(run.task.parameter_sets())
+
+
+def test_multiscale_from_baseline_starts_every_genome_as_the_top_down_best(tmp_path):
+    top = tiny_run(tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml"),
+                   tmp_path / "top-down").best_controller()
+    run = Run(tiny(ROOT / "examples" / "beyond" / "multiscale-from-baseline.toml"),
+              tmp_path / "run", lower=top)
+    population = run.state.population
+    assert (population == population[0]).all()
+    start = run.evaluator.layout.decode(population[0])
+    assert start.keys() == top.parameters.keys()
+    for k, v in top.parameters.items():
+        np.testing.assert_array_equal(start[k], v, err_msg=k)
 
 
 def test_the_named_mechanisms():

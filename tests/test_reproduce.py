@@ -168,7 +168,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["retention"]) == {"baseline", "bottom-up-lower", "bottom-up-lowpass",
                                          "bottom-up-ir", "multiscale", "multiscale-lowpass",
-                                         "multiscale-tiebreak"}
+                                         "multiscale-tiebreak", "multiscale-from-baseline"}
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]

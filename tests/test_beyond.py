@@ -12,7 +12,7 @@ from evolve.beyond import VARIANTS, Study
 from evolve.config import load_config
 from evolve.evaluate import EVOLVE, Evaluator, trial_table
 from evolve.pool import SerialPool
-from evolve.run import Run, resolve_lower
+from evolve.run import Run, RunError, resolve_lower
 from khepera_mj.maze import build_layout
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -97,6 +97,14 @@ def bare_study(tmp_path, **options):
     shutil.copy(ROOT / "examples" / "tmaze" / "best.json", lower)
     (tmp_path / "beyond").mkdir()
     return Study(tmp_path / "beyond", tmp_path / "study", **options)
+
+
+def test_a_seeded_variant_without_its_top_down_run_says_what_to_run(tmp_path):
+    st = bare_study(tmp_path)
+    with pytest.raises(RunError, match=r"exp2/seed1/best_gen50\.json: missing; "
+                                       r"multiscale-from-baseline starts from"):
+        st.evolve(st.config("multiscale-from-baseline"), "multiscale-from-baseline", [1], 50)
+    assert not (st.out / "multiscale-from-baseline").exists()
 
 
 def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):

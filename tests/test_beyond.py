@@ -34,13 +34,17 @@ def tiny_run(cfg, out, lower=LOWER):
     return run
 
 
+@pytest.fixture(scope="module")
+def top_down(tmp_path_factory):
+    """The best controller of a tiny top-down eight-goal run: where a seeded config starts."""
+    cfg = tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml")
+    return tiny_run(cfg, tmp_path_factory.mktemp("top-down") / "run").best_controller()
+
+
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
-def test_each_config_evolves_on_a_tiny_budget(path, tmp_path):
+def test_each_config_evolves_on_a_tiny_budget(path, tmp_path, request):
     cfg = tiny(path)
-    lower = LOWER
-    if cfg.genome.seed:  # its genomes start from a top-down run's best: a tiny one here
-        top_down = tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml")
-        lower = tiny_run(top_down, tmp_path / "top-down").best_controller()
+    lower = request.getfixturevalue("top_down") if cfg.genome.seed else LOWER
     run = tiny_run(cfg, tmp_path / "run", lower)
     post = run.post_evaluate()
     assert len(run.history) == 1 and "stable_goals" in post
@@ -49,16 +53,14 @@ def test_each_config_evolves_on_a_tiny_budget(path, tmp_path):
     assert set(best.sets) == set(run.task.parameter_sets())
 
 
-def test_multiscale_from_baseline_starts_every_genome_as_the_top_down_best(tmp_path):
-    top = tiny_run(tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml"),
-                   tmp_path / "top-down").best_controller()
+def test_multiscale_from_baseline_starts_every_genome_as_the_top_down_best(tmp_path, top_down):
     run = Run(tiny(ROOT / "examples" / "beyond" / "multiscale-from-baseline.toml"),
-              tmp_path / "run", lower=top)
+              tmp_path / "run", lower=top_down)
     population = run.state.population
     assert (population == population[0]).all()
     start = run.evaluator.layout.decode(population[0])
-    assert start.keys() == top.parameters.keys()
-    for k, v in top.parameters.items():
+    assert start.keys() == top_down.parameters.keys()
+    for k, v in top_down.parameters.items():
         np.testing.assert_array_equal(start[k], v, err_msg=k)
 
 

@@ -296,7 +296,7 @@ class GenomeLayout:
             if blk is None:
                 raise ValueError(f"seed block {name!r} is not a free block of this genome "
                                  f"({', '.join(by_name)})")
-            if blk.target == blk.name:  # a parameter set: the controller's own, by its name
+            if name in self.set_names:  # a parameter set: the controller's own, by its name
                 if name not in controller.parameters:
                     raise ValueError(f"the seeding controller has no parameter set {name!r}")
                 target, index = name, blk.index

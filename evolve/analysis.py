@@ -4,6 +4,8 @@
   clamped to constants on a grid over [0, 1]^2; each cell Left / Right / Collision.
 * :func:`task_phase` — Figure 5: eight-goal trials over a grid of gamma_task(0); each cell the
   turn sequence, with a measure of topological order against shuffled labels.
+* :func:`scale_map` — Figure 5's map in the run's maze and at another corridor scale, cell
+  by cell: the initial states whose sequence survives the change.
 * :func:`retention` — Experiment 3: the stable gamma_task(0) sets in the run's own maze and in
   that maze with every corridor length doubled.
 * :func:`stability` — how much of the post-evaluation's stable-goal count is chance: each task
@@ -117,26 +119,67 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
             "lines_with_switch": len(points), "lines": int(lab.shape[1])}
 
 
+def _sequence_grid(pool, cfg: Config, controller: Controller, lower, grid: int,
+                   span: tuple[float, float], seed: int, progress: str | None,
+                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Figure 5's sweep: (values, labels, goal reached) over a grid of gamma_task(0); cell
+    [i, j] is gamma_task0(0) = values[i], gamma_task1(0) = values[j]. With ``scale``, in the
+    run's maze with every corridor length times ``scale`` and trials as many times longer
+    (as :func:`retention`'s)."""
+    values = np.linspace(span[0], span[1], grid)
+    g0, g1 = np.meshgrid(values, values, indexing="ij")
+    gamma = np.stack([g0.ravel(), g1.ravel()], axis=1)
+    maze, steps = (None, None) if scale == 1.0 else \
+        (enlarged(cfg.maze.params(), scale).to_dict(), int(round(cfg.fitness.steps * scale)))
+    res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
+                 cfg.eval.batch_size, progress, maze=maze, steps=steps)
+    reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(grid, grid)
+    return values, cell_labels(res).reshape(grid, grid), reached
+
+
+def _evolved_sets(controller: Controller) -> list[dict]:
+    """The controller's own evolved sets, [gamma_task0(0), gamma_task1(0)] each."""
+    evolved = np.asarray(controller.parameters.get("gamma_task0_sets", np.zeros((0, 2))))
+    return [{"set": k, "gamma_task0": [float(v) for v in row]}
+            for k, row in enumerate(evolved.reshape(len(evolved), -1))]
+
+
+def _counts(labels: np.ndarray) -> dict:
+    return {str(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
+
+
 def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
                span: tuple[float, float] = (-10.0, 10.0), seed: int = 0,
                shuffles: int = 200, progress: str | None = None) -> dict:
     """Figure 5. Cell [i, j]: gamma_task0(0) = values[i], gamma_task1(0) = values[j]."""
-    values = np.linspace(span[0], span[1], grid)
-    g0, g1 = np.meshgrid(values, values, indexing="ij")
-    gamma = np.stack([g0.ravel(), g1.ravel()], axis=1)
-    res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
-                 cfg.eval.batch_size, progress)
-    goal = res["goal_index"]
-    labels = cell_labels(res).reshape(grid, grid)
-    order = topological_order(labels, np.random.default_rng(seed), shuffles)
-    reached = np.where(goal >= 0, res["turns"], "").reshape(grid, grid)
-    evolved = np.asarray(controller.parameters.get("gamma_task0_sets", np.zeros((0, 2))))
-    return {"values": values.tolist(), "labels": labels.tolist(),
-            "goal_reached": (reached != "").tolist(), "order": order,
-            "counts": {k: int(v) for k, v in zip(*np.unique(labels, return_counts=True))},
-            # the controller's own evolved sets, [gamma_task0(0), gamma_task1(0)] each
-            "evolved_sets": [{"set": k, "gamma_task0": [float(v) for v in row]}
-                             for k, row in enumerate(evolved.reshape(len(evolved), -1))]}
+    values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
+                                             progress)
+    return {"values": values.tolist(), "labels": labels.tolist(), "goal_reached":
+            reached.tolist(), "order": topological_order(labels, np.random.default_rng(seed),
+                                                          shuffles),
+            "counts": _counts(labels), "evolved_sets": _evolved_sets(controller)}
+
+
+def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
+              span: tuple[float, float] = (-10.0, 10.0), seed: int = 0, scale: float = 2.0,
+              progress: str | None = None) -> dict:
+    """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
+    over gamma_task(0) a set takes the same sequence in both mazes. Retention measures the
+    evolved sets; this is what selection at both scales has to choose from: the sequences
+    some initial state keeps (``counts_same``), and how much of the map keeps its sequence
+    (``fraction_same``). A cell that reaches no goal in either maze counts as differing."""
+    values, own, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
+                                          progress and f"{progress} x1")
+    _, big, reached_big = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
+                                         progress and f"{progress} x{scale:g}", scale)
+    same = (own == big) & reached & reached_big
+    return {"values": values.tolist(), "scale": scale,
+            "labels": own.tolist(), "labels_scaled": big.tolist(),
+            "goal_reached": reached.tolist(), "goal_reached_scaled": reached_big.tolist(),
+            "same": same.tolist(), "cells_same": int(same.sum()),
+            "fraction_same": float(same.mean()),
+            "counts": _counts(own), "counts_scaled": _counts(big),
+            "counts_same": _counts(own[same]), "evolved_sets": _evolved_sets(controller)}
 
 
 def topological_order(labels: np.ndarray, rng: np.random.Generator, shuffles: int = 200) -> dict:
@@ -333,11 +376,12 @@ def _mode(labels) -> str:
 
 
 # ---------------------------------------------------------------------- on run folders
-ANALYSES = ("control-phase", "task-phase", "retention", "stability")
-FIGURE = {"control-phase": "fig3", "task-phase": "fig5", "retention": "fig6",
-          "stability": "stability"}
+ANALYSES = ("control-phase", "task-phase", "scale-map", "retention", "stability")
+FIGURE = {"control-phase": "fig3", "task-phase": "fig5", "scale-map": "scale_map",
+          "retention": "fig6", "stability": "stability"}
 NEEDS = {"control-phase": ("control_bias_sets", "a tmaze run"),
          "task-phase": ("gamma_task0_sets", "an eight-goal run"),
+         "scale-map": ("gamma_task0_sets", "an eight-goal run"),
          "retention": ("gamma_task0_sets", "an eight-goal run"),
          "stability": ("gamma_task0_sets", "an eight-goal run")}
 TRIALS = {"retention": 5, "stability": 100}  # the default trials per set
@@ -371,7 +415,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             out: str | Path | None = None, json_path: str | Path | None = None,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False,
-            motor_noise: bool | None = None) -> tuple[dict, str, list[Path]]:
+            motor_noise: bool | None = None, scale: float = 2.0) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``.
@@ -379,7 +423,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     files named ``-motor-noise-on`` / ``-off`` (and compared with no post-evaluation). Returns
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
-    default 5) or per set (stability, default 100)."""
+    default 5) or per set (stability, default 100). ``scale``: scale-map's corridor scale."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
@@ -415,6 +459,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
         summary = "; ".join(f"{k.replace('_', ' ')} {v['observed']:.3f} (shuffled "
                             f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
                             for k, v in result["order"].items())
+    elif name == "scale-map":
+        result = scale_map(pool, cfg, controller, lower, grid=grid, span=span, seed=seed,
+                           scale=scale, progress=progress)
+        result["controller"] = controller.provenance  # the figure's title names it
+        plots.plot_scale_map(result, figure)
+        summary = (f"{result['cells_same']} of {len(result['same']) ** 2} cells "
+                   f"({result['fraction_same']:.0%}) take the same sequence at corridor scale "
+                   f"{scale:g}: " + (", ".join(f"{k} {v}" for k, v in sorted(
+                       result["counts_same"].items(), key=lambda kv: -kv[1])) or "none"))
     elif name == "stability":
         result = stability(pool, cfg, controller, lower, trials=trials, seed=seed,
                            progress=progress)

@@ -464,6 +464,60 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
+def plot_scale_map(result: dict, path: str | Path) -> Path:
+    """Figure 5 in the run's maze, at corridor scale F, and the cells that take the same
+    sequence in both (the others white): three panels over gamma_task(0), lines between
+    cells of different sequences, numbered circles the controller's own evolved sets."""
+    values = np.array(result["values"], dtype=float)
+    own, big = np.array(result["labels"]), np.array(result["labels_scaled"])
+    same = np.array(result["same"], dtype=bool)
+    kept = np.where(same, own, "")
+    edges = _cell_edges(values)
+    n, f = len(values), result["scale"]
+    points = _evolved_points(result)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.0), sharey=True)
+    panels = (("the run's maze", own), (f"every corridor × {f:g}", big),
+              (f"the same in both: {result['cells_same']} of {same.size} cells", kept))
+    for ax, (name, labels) in zip(axes, panels):
+        img = np.array([[sequence_colour(x) if x else (1.0, 1.0, 1.0, 1.0) for x in row]
+                        for row in labels])
+        ax.imshow(img, origin="lower", extent=(edges[0], edges[-1], edges[0], edges[-1]),
+                  interpolation="nearest")
+        for i in range(n):
+            for j in range(n):
+                if i + 1 < n and labels[i, j] != labels[i + 1, j]:
+                    ax.plot([edges[j], edges[j + 1]], [edges[i + 1]] * 2, color="k", lw=0.6)
+                if j + 1 < n and labels[i, j] != labels[i, j + 1]:
+                    ax.plot([edges[j + 1]] * 2, [edges[i], edges[i + 1]], color="k", lw=0.6)
+        for k, g0, g1 in points:
+            ax.text(g1, g0, str(k), ha="center", va="center", fontsize=6.5, fontweight="bold",
+                    zorder=6, clip_on=True,
+                    bbox=dict(boxstyle="circle,pad=0.2", fc="white", ec="black", lw=0.8))
+        ax.set_xlim(edges[0], edges[-1])
+        ax.set_ylim(edges[0], edges[-1])
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("γ_task1(0)")
+    axes[0].set_ylabel("γ_task0(0)")
+    present = sorted({x for x in np.concatenate([own.ravel(), big.ravel()])}, key=_label_order)
+    names = {"C": "C: collision, no goal", "-": "-: no turn, no goal"}
+    handles = [Patch(facecolor=sequence_colour(x), edgecolor="0.3",
+                     label=f"{names.get(x, x)}: {result['counts_same'].get(x, 0)} kept")
+               for x in present]
+    handles.append(Patch(facecolor="white", edgecolor="0.3", label="differs (or no goal)"))
+    if points:
+        handles.append(Line2D([], [], marker="o", ls="", mfc="white", mec="black", ms=9,
+                              label="evolved set k"))
+    axes[2].legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8.5,
+                   title="sequence: cells the same\nin both", title_fontsize=9, frameon=False)
+    who = result.get("controller") or {}
+    run = who.get("run")
+    fig.suptitle(f"Sequence map over γ_task(0) at corridor scales 1 and {f:g}"
+                 + (f", {run} generation {who['generation'] + 1}" if run else "")
+                 + f": {result['fraction_same']:.0%} of the cells keep their sequence",
+                 fontsize=12)
+    return save_figure(fig, path)
+
+
 # ---------------------------------------------------------------------- hierarchical vs flat
 ARM_LABELS = {"hierarchical": "hierarchical network",
               "flat": "flat network, as many mutations per child",

@@ -1,6 +1,7 @@
 """The analyses on tiny grids, through the real command, on runs made by `khepera evolve`."""
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -42,6 +43,33 @@ def test_task_phase_on_a_tiny_grid(runs, tmp_path):
     assert result["values"] == [-5.0, 0.0, 5.0]
     assert set(result["order"]) == {"first_turn", "first_two_turns", "all_three_turns"}
     assert (e / "fig5.png").exists()
+
+
+def test_scale_map_compares_the_run_maze_map_with_the_scaled_one(runs, tmp_path):
+    _, e = runs
+    tp, sm, png = tmp_path / "f5.json", tmp_path / "sm.json", tmp_path / "sm.png"
+    khepera("analyze", "task-phase", e, "--grid", 3, "--range", "-5,5", "--json", tp,
+            "--out", tmp_path / "f5.png", "--workers", 1, "--quiet")
+    r = khepera("analyze", "scale-map", e, "--grid", 3, "--range", "-5,5", "--scale", 1.5,
+                "--json", sm, "--out", png, "--workers", 2, "--quiet")
+    assert "take the same sequence at corridor scale 1.5" in r.stdout
+    fig5, result = json.loads(tp.read_text()), json.loads(sm.read_text())
+    assert result["labels"] == fig5["labels"]  # its first map is Figure 5's, cell for cell
+    own, big = np.array(result["labels"]), np.array(result["labels_scaled"])
+    reached = np.array(result["goal_reached"]) & np.array(result["goal_reached_scaled"])
+    same = np.array(result["same"])
+    assert big.shape == (3, 3) and (same == ((own == big) & reached)).all()
+    assert result["cells_same"] == same.sum() and result["fraction_same"] == same.mean()
+    assert sum(result["counts_same"].values()) == same.sum()
+    assert plt.imread(png).shape[2] in (3, 4)
+    # at the run's own scale the two sweeps are one: the same noise, the same trials
+    khepera("analyze", "scale-map", e, "--grid", 3, "--range", "-5,5", "--scale", 1,
+            "--json", sm, "--out", png, "--force", "--workers", 1, "--quiet")
+    result = json.loads(sm.read_text())
+    assert result["labels_scaled"] == result["labels"]
+    assert result["same"] == result["goal_reached"]
+    r = khepera("analyze", "scale-map", e, "--scale", 0, check=False)
+    assert r.returncode == 2 and "--scale" in r.stderr and "0.1" in r.stderr
 
 
 def test_wrong_run_kind_is_refused(runs):

@@ -49,7 +49,8 @@ def cmd_analyze(args) -> int:
                 args.analysis, args.run[0], pool, grid=args.grid, span=span,
                 trials=args.trials, seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
-                individual=args.individual, force=args.force, motor_noise=_motor_noise(args))
+                individual=args.individual, force=args.force, motor_noise=_motor_noise(args),
+                scale=args.scale)
     say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     return 0
 

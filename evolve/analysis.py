@@ -415,7 +415,8 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             out: str | Path | None = None, json_path: str | Path | None = None,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False,
-            motor_noise: bool | None = None, scale: float = 2.0) -> tuple[dict, str, list[Path]]:
+            motor_noise: bool | None = None,
+            scale: float = 2.0) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``.

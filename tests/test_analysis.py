@@ -70,6 +70,8 @@ def test_scale_map_compares_the_run_maze_map_with_the_scaled_one(runs, tmp_path)
     assert result["same"] == result["goal_reached"]
     r = khepera("analyze", "scale-map", e, "--scale", 0, check=False)
     assert r.returncode == 2 and "--scale" in r.stderr and "0.1" in r.stderr
+    r = khepera("analyze", "task-phase", e, "--scale", 2, check=False)
+    assert r.returncode == 2 and "--scale is for scale-map" in r.stderr
 
 
 def test_wrong_run_kind_is_refused(runs):

@@ -174,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--range", default="-10,10",
                    help="task-phase, scale-map, boundary-dimension: gamma_task(0) range "
                         "LO,HI (default -10,10)")
-    a.add_argument("--scale", type=at_least(0.1, float), default=2.0, metavar="F",
+    a.add_argument("--scale", type=at_least(0.1, float), metavar="F",
                    help="scale-map: every corridor length times F, trials F times as long "
                         "(default 2: experiment 3's enlarged maze)")
     a.add_argument("--trials", type=POSITIVE,
@@ -198,13 +198,15 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--seed", type=NONNEGATIVE, default=0,
                    help="noise seed of the sweep (default 0)")
     a.add_argument("--out", metavar="FILE.png|DIR",
-                   help="the figure (default RUN_DIR/fig3.png, fig5.png, scale_map.png or fig6.png; with "
-                        "--generation G RUN_DIR/figN-genG-indI.png); compare-flat: the folder "
+                   help="the figure (default RUN_DIR/fig3.png, fig5.png, scale_map.png or "
+                        "fig6.png; with --generation G RUN_DIR/figN-genG-indI.png); "
+                        "compare-flat: the folder "
                         "for the flat runs RUN-flat, compare_flat.png and compare_flat.json "
                         "(default: the first run's parent folder)")
     a.add_argument("--json", metavar="FILE.json",
                    help="the numbers (default RUN_DIR/control_phase.json, task_phase.json, "
-                        "scale_map.json or retention.json, -genG-indI before .json with --generation; "
+                        "scale_map.json or retention.json, -genG-indI before .json with "
+                        "--generation; "
                         "compare-flat: OUT/compare_flat.json); retention also writes "
                         "RUN_DIR/fig6_original.mcap and fig6_enlarged.mcap")
     a.add_argument("--force", action="store_true",

@@ -386,6 +386,14 @@ def _evolved_points(result: dict) -> list[tuple[int, float, float]]:
     return out
 
 
+def _mark_evolved(ax, points, fontsize: float = 7, lw: float = 1.0) -> None:
+    """The evolved sets, each a numbered circle at its gamma_task(0) (x: task neuron 1)."""
+    for k, g0, g1 in points:
+        ax.text(g1, g0, str(k), ha="center", va="center", fontsize=fontsize, fontweight="bold",
+                zorder=6, clip_on=True,
+                bbox=dict(boxstyle="circle,pad=0.2", fc="white", ec="black", lw=lw))
+
+
 def plot_task_phase(result: dict, path: str | Path) -> Path:
     """Figure 5: the turn sequence over gamma_task(0) (x: task neuron 1, y: task neuron 0),
     each cell one trial in its sequence's colour; hatched cells reached no goal; lines between
@@ -432,10 +440,7 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
                 if j + 1 < n and prefix(labels[i, j], k) != prefix(labels[i, j + 1], k):
                     ax.plot([edges[j + 1]] * 2, [edges[i], edges[i + 1]], color="k",
                             **_BORDERS[k])
-    for k, g0, g1 in points:
-        ax.text(g1, g0, str(k), ha="center", va="center", fontsize=7, fontweight="bold",
-                zorder=6, clip_on=True,
-                bbox=dict(boxstyle="circle,pad=0.2", fc="white", ec="black", lw=1.0))
+    _mark_evolved(ax, points)
     ax.set_xlim(edges[0], edges[-1])
     ax.set_ylim(edges[0], edges[-1])
     ax.set_xlabel("initial state of task neuron 1, γ_task1(0)")
@@ -489,10 +494,7 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
                     ax.plot([edges[j], edges[j + 1]], [edges[i + 1]] * 2, color="k", lw=0.6)
                 if j + 1 < n and labels[i, j] != labels[i, j + 1]:
                     ax.plot([edges[j + 1]] * 2, [edges[i], edges[i + 1]], color="k", lw=0.6)
-        for k, g0, g1 in points:
-            ax.text(g1, g0, str(k), ha="center", va="center", fontsize=6.5, fontweight="bold",
-                    zorder=6, clip_on=True,
-                    bbox=dict(boxstyle="circle,pad=0.2", fc="white", ec="black", lw=0.8))
+        _mark_evolved(ax, points, fontsize=6.5, lw=0.8)
         ax.set_xlim(edges[0], edges[-1])
         ax.set_ylim(edges[0], edges[-1])
         ax.set_title(name, fontsize=10)

@@ -121,20 +121,30 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
 
 def _sequence_grid(pool, cfg: Config, controller: Controller, lower, grid: int,
                    span: tuple[float, float], seed: int, progress: str | None,
-                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   scale: float = 1.0, trials: int = 1):
     """Figure 5's sweep: (values, labels, goal reached) over a grid of gamma_task(0); cell
     [i, j] is gamma_task0(0) = values[i], gamma_task1(0) = values[j]. With ``scale``, in the
     run's maze with every corridor length times ``scale`` and trials as many times longer
-    (as :func:`retention`'s)."""
+    (as :func:`retention`'s). With ``trials``, labels and reached are (grid, grid, trials),
+    each trial its own noise."""
     values = np.linspace(span[0], span[1], grid)
     g0, g1 = np.meshgrid(values, values, indexing="ij")
-    gamma = np.stack([g0.ravel(), g1.ravel()], axis=1)
+    gamma = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
     maze, steps = (None, None) if scale == 1.0 else \
         (enlarged(cfg.maze.params(), scale).to_dict(), int(round(cfg.fitness.steps * scale)))
     res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
                  cfg.eval.batch_size, progress, maze=maze, steps=steps)
-    reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(grid, grid)
-    return values, cell_labels(res).reshape(grid, grid), reached
+    shape = (grid, grid) if trials == 1 else (grid, grid, trials)
+    reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(shape)
+    return values, cell_labels(res).reshape(shape), reached
+
+
+def _cell_modes(labels: np.ndarray, reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell's most frequent label over its trials (the last axis) and the fraction of
+    its trials that reached a goal with it."""
+    modes = np.array([[_mode(cell) for cell in row] for row in labels])
+    share = ((labels == modes[..., None]) & reached).mean(axis=-1)
+    return modes, share
 
 
 def _evolved_sets(controller: Controller) -> list[dict]:
@@ -162,20 +172,31 @@ def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
 
 def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
               span: tuple[float, float] = (-10.0, 10.0), seed: int = 0, scale: float = 2.0,
-              progress: str | None = None) -> dict:
+              trials: int = 1, progress: str | None = None) -> dict:
     """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
     over gamma_task(0) a set takes the same sequence in both mazes. Retention measures the
     evolved sets; this is what selection at both scales has to choose from: the sequences
     some initial state keeps (``counts_same``), and how much of the map keeps its sequence
-    (``fraction_same``). A cell that reaches no goal in either maze counts as differing."""
-    values, own, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
-                                          progress and f"{progress} x1")
-    _, big, reached_big = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
-                                         progress and f"{progress} x{scale:g}", scale)
-    same = (own == big) & reached & reached_big
-    return {"values": values.tolist(), "scale": scale,
+    (``fraction_same``). With ``trials`` a cell, its label in each maze is its most frequent
+    sequence (``share``: the fraction of its trials that reached that goal), and it keeps its
+    sequence when the two are the same and each is reached in ``post_eval.stable_fraction``
+    of its trials, the post-evaluation's rule for a stable set; with one trial, when the
+    trial in each maze reaches the same goal."""
+    rule = cfg.post_eval.stable_fraction
+    maps = []
+    for f in (1.0, scale):
+        values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
+                                                 progress and f"{progress} x{f:g}", f, trials)
+        if trials == 1:
+            labels, reached = labels[..., None], reached[..., None]
+        maps.append(_cell_modes(labels, reached))
+    (own, share), (big, share_big) = maps
+    same = (own == big) & (share >= rule) & (share_big >= rule)
+    return {"values": values.tolist(), "scale": scale, "trials": trials,
+            "stable_fraction": rule,
             "labels": own.tolist(), "labels_scaled": big.tolist(),
-            "goal_reached": reached.tolist(), "goal_reached_scaled": reached_big.tolist(),
+            "goal_reached": (share > 0).tolist(), "goal_reached_scaled": (share_big > 0).tolist(),
+            "share": share.tolist(), "share_scaled": share_big.tolist(),
             "same": same.tolist(), "cells_same": int(same.sum()),
             "fraction_same": float(same.mean()),
             "counts": _counts(own), "counts_scaled": _counts(big),
@@ -384,7 +405,7 @@ NEEDS = {"control-phase": ("control_bias_sets", "a tmaze run"),
          "scale-map": ("gamma_task0_sets", "an eight-goal run"),
          "retention": ("gamma_task0_sets", "an eight-goal run"),
          "stability": ("gamma_task0_sets", "an eight-goal run")}
-TRIALS = {"retention": 5, "stability": 100}  # the default trials per set
+TRIALS = {"retention": 5, "stability": 100, "scale-map": 1}  # the default trials per set
 
 
 def output_paths(name: str, base: Path, out: str | Path | None = None,
@@ -424,7 +445,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     files named ``-motor-noise-on`` / ``-off`` (and compared with no post-evaluation). Returns
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
-    default 5) or per set (stability, default 100). ``scale``: scale-map's corridor scale."""
+    default 5), per set (stability, default 100) or per cell and maze (scale-map, default 1). ``scale``: scale-map's corridor scale."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
@@ -462,7 +483,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                             for k, v in result["order"].items())
     elif name == "scale-map":
         result = scale_map(pool, cfg, controller, lower, grid=grid, span=span, seed=seed,
-                           scale=scale, progress=progress)
+                           scale=scale, trials=trials, progress=progress)
         result["controller"] = controller.provenance  # the figure's title names it
         plots.plot_scale_map(result, figure)
         summary = (f"{result['cells_same']} of {len(result['same']) ** 2} cells "

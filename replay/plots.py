@@ -472,7 +472,8 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
 def plot_scale_map(result: dict, path: str | Path) -> Path:
     """Figure 5 in the run's maze, at corridor scale F, and the cells that take the same
     sequence in both (the others white): three panels over gamma_task(0), lines between
-    cells of different sequences, numbered circles the controller's own evolved sets."""
+    cells of different sequences, numbered circles the controller's own evolved sets. With
+    several trials a cell, each map shows each cell's most frequent sequence."""
     values = np.array(result["values"], dtype=float)
     own, big = np.array(result["labels"]), np.array(result["labels_scaled"])
     same = np.array(result["same"], dtype=bool)
@@ -505,7 +506,10 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
     handles = [Patch(facecolor=sequence_colour(x), edgecolor="0.3",
                      label=f"{names.get(x, x)}: {result['counts_same'].get(x, 0)} kept")
                for x in present]
-    handles.append(Patch(facecolor="white", edgecolor="0.3", label="differs (or no goal)"))
+    n_trials = result.get("trials", 1)
+    handles.append(Patch(facecolor="white", edgecolor="0.3", label="differs (or no goal)"
+                         if n_trials == 1 else f"differs, or reached in under\n"
+                         f"{result['stable_fraction']:.0%} of {n_trials} trials"))
     if points:
         handles.append(Line2D([], [], marker="o", ls="", mfc="white", mec="black", ms=9,
                               label="evolved set k"))
@@ -515,8 +519,9 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
     run = who.get("run")
     fig.suptitle(f"Sequence map over γ_task(0) at corridor scales 1 and {f:g}"
                  + (f", {run} generation {who['generation'] + 1}" if run else "")
-                 + f": {result['fraction_same']:.0%} of the cells keep their sequence",
-                 fontsize=12)
+                 + f": {result['fraction_same']:.0%} of the cells keep their sequence"
+                 + ("" if n_trials == 1 else f"\n(each cell's most frequent sequence of "
+                                             f"{n_trials} trials in each maze)"), fontsize=12)
     return save_figure(fig, path)
 
 

@@ -68,6 +68,14 @@ def test_scale_map_compares_the_run_maze_map_with_the_scaled_one(runs, tmp_path)
     result = json.loads(sm.read_text())
     assert result["labels_scaled"] == result["labels"]
     assert result["same"] == result["goal_reached"]
+    # several trials a cell: each maze's most frequent sequence, kept when stable in both
+    khepera("analyze", "scale-map", e, "--grid", 2, "--range", "-5,5", "--scale", 1,
+            "--trials", 3, "--json", sm, "--out", png, "--force", "--workers", 2, "--quiet")
+    result = json.loads(sm.read_text())
+    share = np.array(result["share"])
+    assert result["trials"] == 3 and result["share_scaled"] == result["share"]
+    assert set(share.ravel()) <= {0.0, 1 / 3, 2 / 3, 1.0}
+    assert result["same"] == (share >= result["stable_fraction"]).tolist()
     r = khepera("analyze", "scale-map", e, "--scale", 0, check=False)
     assert r.returncode == 2 and "--scale" in r.stderr and "0.1" in r.stderr
     r = khepera("analyze", "task-phase", e, "--scale", 2, check=False)

@@ -179,7 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 2: experiment 3's enlarged maze)")
     a.add_argument("--trials", type=POSITIVE,
                    help="retention: trials per set and maze (default 5); stability: trials per "
-                        "set (default 100)")
+                        "set (default 100); scale-map: trials per cell and maze, a cell keeping "
+                        "its sequence when both mazes' most frequent one is the same and stable "
+                        "(default 1)")
     a.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
                    metavar="N1,N2,...",
                    help="boundary-dimension: increasing cells per side, one sweep each over "

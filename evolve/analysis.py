@@ -125,18 +125,23 @@ def _sequence_grid(pool, cfg: Config, controller: Controller, lower, grid: int,
     """Figure 5's sweep: (values, labels, goal reached) over a grid of gamma_task(0); cell
     [i, j] is gamma_task0(0) = values[i], gamma_task1(0) = values[j]. With ``scale``, in the
     run's maze with every corridor length times ``scale`` and trials as many times longer
-    (as :func:`retention`'s). With ``trials``, labels and reached are (grid, grid, trials),
-    each trial its own noise."""
+    (as :func:`retention`'s). Labels and reached are (grid, grid, trials), each trial its own
+    noise."""
     values = np.linspace(span[0], span[1], grid)
     g0, g1 = np.meshgrid(values, values, indexing="ij")
     gamma = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
-    maze, steps = (None, None) if scale == 1.0 else \
-        (enlarged(cfg.maze.params(), scale).to_dict(), int(round(cfg.fitness.steps * scale)))
+    maze, steps = (None, None) if scale == 1.0 else _scaled(cfg, scale)
     res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
-                 cfg.eval.batch_size, progress, maze=maze, steps=steps)
-    shape = (grid, grid) if trials == 1 else (grid, grid, trials)
+                 cfg.eval.batch_size, progress, maze=maze and maze.to_dict(), steps=steps)
+    shape = (grid, grid, trials)
     reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(shape)
     return values, cell_labels(res).reshape(shape), reached
+
+
+def _scaled(cfg: Config, scale: float):
+    """The run's maze with every corridor length times ``scale``, and its trial length: as
+    many times the run's steps."""
+    return enlarged(cfg.maze.params(), scale), int(round(cfg.fitness.steps * scale))
 
 
 def _cell_modes(labels: np.ndarray, reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,6 +169,7 @@ def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     """Figure 5. Cell [i, j]: gamma_task0(0) = values[i], gamma_task1(0) = values[j]."""
     values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
                                              progress)
+    labels, reached = labels[..., 0], reached[..., 0]
     return {"values": values.tolist(), "labels": labels.tolist(), "goal_reached":
             reached.tolist(), "order": topological_order(labels, np.random.default_rng(seed),
                                                           shuffles),
@@ -187,8 +193,6 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     for f in (1.0, scale):
         values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
                                                  progress and f"{progress} x{f:g}", f, trials)
-        if trials == 1:
-            labels, reached = labels[..., None], reached[..., None]
         maps.append(_cell_modes(labels, reached))
     (own, share), (big, share_big) = maps
     same = (own == big) & (share >= rule) & (share_big >= rule)
@@ -245,7 +249,7 @@ def retention(pool, cfg: Config, controller: Controller, lower, sets: list[int],
     own = cfg.maze.params()
     mazes = {"original": (own, cfg.fitness.steps)}
     for f in scales:
-        mazes[f"x{f:g}"] = (enlarged(own, f), int(round(cfg.fitness.steps * f)))
+        mazes[f"x{f:g}"] = _scaled(cfg, f)
     out = {}
     # a set is one of the task's epochs, selected as the task's evaluation selects it
     epochs = np.repeat(np.array(sets, dtype=int), trials)
@@ -445,7 +449,8 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     files named ``-motor-noise-on`` / ``-off`` (and compared with no post-evaluation). Returns
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
-    default 5), per set (stability, default 100) or per cell and maze (scale-map, default 1). ``scale``: scale-map's corridor scale."""
+    default 5), per set (stability, default 100) or per cell and maze (scale-map, default 1).
+    ``scale``: scale-map's corridor scale."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent

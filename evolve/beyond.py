@@ -9,10 +9,10 @@ a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200; then multiscale,
-     multiscale-from-baseline (whose genomes start as the baseline's best at generation 50 of
-     their seed), multiscale-tiebreak, multiscale-lowpass, bottom-up-lowpass, bottom-up-ir
-     and bottom-up-lower (those nearest the target first), seeds 1-5, all seven to generation
-     50, then all seven to 100 (VARIANT/seedS, post-evaluated at each), each
+     multiscale-from-baseline and multiscale-credit (whose genomes start as the baseline's
+     best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
+     bottom-up-lowpass, bottom-up-ir and bottom-up-lower (those nearest the target first),
+     seeds 1-5, all eight to generation 50, then all eight to 100 (VARIANT/seedS, post-evaluated at each), each
      analysed at each mark as it gets there; in retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
@@ -46,8 +46,8 @@ from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, s
 from evolve.run import RunError
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
-VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-tiebreak",
-            "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
+VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit",
+            "multiscale-tiebreak", "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
             "bottom-up-lower")  # stage 1's order: nearest the target first
 SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")

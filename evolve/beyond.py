@@ -12,8 +12,9 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      multiscale-from-baseline and multiscale-credit (whose genomes start as the baseline's
      best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
      bottom-up-lowpass, bottom-up-ir and bottom-up-lower (those nearest the target first),
-     seeds 1-5, all eight to generation 50, then all eight to 100 (VARIANT/seedS, post-evaluated at each), each
-     analysed at each mark as it gets there; in retention/NAME-seedS-genG.json and .png
+     seeds 1-5, all eight to generation 50, then all eight to 100 (VARIANT/seedS,
+     post-evaluated at each), each analysed at each mark as it gets there; in
+     retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4

@@ -6,7 +6,6 @@ import shutil
 
 import pytest
 
-from evolve.beyond import VARIANTS
 from tests.cli_helper import khepera
 
 # two seeds of every stage, 60-step trials, in this process (the pools have tests of their own)
@@ -167,7 +166,10 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     # the baseline's generation-200 analysis waits: this study stopped at generation 2
     assert "best_gen2.json is not there yet" not in r.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["retention"]) == {"baseline", *VARIANTS}  # every variant, 8
+    assert set(summary["retention"]) == {"baseline", "bottom-up-lower", "bottom-up-lowpass",
+                                         "bottom-up-ir", "multiscale", "multiscale-lowpass",
+                                         "multiscale-tiebreak", "multiscale-from-baseline",
+                                         "multiscale-credit"}
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]

@@ -10,9 +10,10 @@ a mark before any goes past it, so that a study stopped early has whole rows:
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200; then multiscale,
      multiscale-from-baseline and multiscale-credit (whose genomes start as the baseline's
-     best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
+     best at generation 50 of their seed), multiscale-band (whose genomes start as
+     multiscale's best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
      bottom-up-lowpass, bottom-up-ir and bottom-up-lower (those nearest the target first),
-     seeds 1-5, all eight to generation 50, then all eight to 100 (VARIANT/seedS,
+     seeds 1-5, all nine to generation 50, then all nine to 100 (VARIANT/seedS,
      post-evaluated at each), each analysed at each mark as it gets there; in
      retention/NAME-seedS-genG.json and .png
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
@@ -47,10 +48,11 @@ from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, s
 from evolve.run import RunError
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
-VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit",
+VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "multiscale-band",
             "multiscale-tiebreak", "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
             "bottom-up-lower")  # stage 1's order: nearest the target first
 SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
+STARTS = {"multiscale-band": "multiscale"}  # seeded variants that start from a variant's runs
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 
@@ -91,8 +93,8 @@ class Study:
                top_down: Path | None = None) -> None:
         """Every seed of ``folder`` to each mark in turn (marks and ``generations`` unshrunk).
         A config that seeds its genomes (``genome.seed``) starts each seed from the best
-        controller at generation ``SEED_FROM`` of that seed's top-down run in ``top_down``
-        (default the study's experiment 2)."""
+        controller at generation ``SEED_FROM`` of that seed's run in ``top_down`` (default the
+        study's experiment 2, the top-down baseline; :meth:`start_run` gives a variant's)."""
         marks = sorted({self.g(m) for m in (*marks, generations)})
         seeded = bool(load_config(experiment).genome.seed)
         for m in marks:
@@ -102,12 +104,16 @@ class Study:
                              self.quiet, lower, tuple(marks), self.population,
                              self.trial_steps, tag="beyond")
 
+    def start_run(self, variant: str) -> Path | None:
+        """Where a seeded variant's seeds start (None: the study's experiment 2)."""
+        return self.out / STARTS[variant] if variant in STARTS else None
+
     def start(self, experiment, top_down: Path | None, s: int) -> Path:
         """The controller a seeded config's seed ``s`` starts from."""
         run = (top_down or self.study / "exp2") / f"seed{s}"
         path = run / f"best_gen{self.g(SEED_FROM)}.json"
         if not path.exists():
-            raise RunError(f"{path}: missing; {Path(experiment).stem} starts from its top-down "
+            raise RunError(f"{path}: missing; {Path(experiment).stem} starts from that "
                            f"run's best at generation {self.g(SEED_FROM)}: take {run} that far "
                            f"first")
         return path
@@ -183,8 +189,8 @@ def beyond(out: Path, study: Path, **options) -> dict:
         for s, run in zip(st.seeds, baseline):
             st.retention("baseline", run, s, g)
     for m in (50, 100):
-        for v in VARIANTS:
-            st.evolve(st.config(v), v, st.seeds, m, marks=(50,))
+        for v in VARIANTS:  # a variant another starts from comes before it
+            st.evolve(st.config(v), v, st.seeds, m, marks=(50,), top_down=st.start_run(v))
             for s in st.seeds:
                 st.retention(v, st.out / v / f"seed{s}", s, m)
     # 2., 3. the boundary dimension at depth 3 and depth 4, sixteen goals to 50
@@ -205,7 +211,7 @@ def beyond(out: Path, study: Path, **options) -> dict:
     # 6. the best variant to 200
     best = st.best_variant()
     st.say(f"the best retention variant: {best}")
-    st.evolve(st.config(best), best, st.seeds, 200, marks=(50, 100))
+    st.evolve(st.config(best), best, st.seeds, 200, marks=(50, 100), top_down=st.start_run(best))
     for s in st.seeds:
         st.retention(best, st.out / best / f"seed{s}", s, 200)
     # 7. the best sixteen-goals seed to 500

@@ -109,6 +109,23 @@ def test_a_seeded_variant_without_its_top_down_run_says_what_to_run(tmp_path):
     assert not (st.out / "multiscale-from-baseline").exists()
 
 
+def test_multiscale_band_starts_from_multiscale_s_run_not_the_baseline_s(tmp_path):
+    st = bare_study(tmp_path)
+    with pytest.raises(RunError, match=r"beyond/multiscale/seed1/best_gen50\.json: missing; "
+                                       r"multiscale-band starts from"):
+        st.evolve(st.config("multiscale-band"), "multiscale-band", [1], 50,
+                  top_down=st.start_run("multiscale-band"))
+    assert st.start_run("multiscale-from-baseline") is None  # the study's experiment 2
+
+
+def test_the_band_neurons_hear_the_count_and_feed_only_the_control_neurons():
+    cfg = load_config(ROOT / "examples" / "beyond" / "multiscale-band.toml")
+    arch = cfg.network.architecture()
+    assert [(g.name, g.size, g.level) for g in arch.neurons][-1] == ("band", 2, "band")
+    assert {c for c in arch.connections if "band" in c} == {
+        ("band", "control"), ("band", "higher"), ("control", "band")}
+
+
 def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):
     path = bare_study(tmp_path).merged("sixteen-goals", "bottom-up-lowpass")
     cfg = load_config(path)

@@ -169,7 +169,10 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert set(summary["retention"]) == {"baseline", "bottom-up-lower", "bottom-up-lowpass",
                                          "bottom-up-ir", "multiscale", "multiscale-lowpass",
                                          "multiscale-tiebreak", "multiscale-from-baseline",
-                                         "multiscale-credit"}
+                                         "multiscale-credit", "multiscale-band"}
+    # multiscale-band's run starts from multiscale's (STARTS), the others' from the study's
+    assert (out / "multiscale-band" / "seed1" / "lower.json").read_bytes() == \
+        (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]

@@ -119,23 +119,23 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
             "lines_with_switch": len(points), "lines": int(lab.shape[1])}
 
 
-def _sequence_grid(pool, cfg: Config, controller: Controller, lower, grid: int,
-                   span: tuple[float, float], seed: int, progress: str | None,
-                   scale: float = 1.0, trials: int = 1):
-    """Figure 5's sweep: (values, labels, goal reached) over a grid of gamma_task(0); cell
-    [i, j] is gamma_task0(0) = values[i], gamma_task1(0) = values[j]. With ``scale``, in the
-    run's maze with every corridor length times ``scale`` and trials as many times longer
-    (as :func:`retention`'s). Labels and reached are (grid, grid, trials), each trial its own
-    noise."""
-    values = np.linspace(span[0], span[1], grid)
-    g0, g1 = np.meshgrid(values, values, indexing="ij")
+def sequence_grid(pool, cfg: Config, controller: Controller, lower, values0, values1,
+                  seed: int = 0, progress: str | None = None, scale: float = 1.0,
+                  trials: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Figure 5's sweep: (labels, goal reached) over a grid of gamma_task(0), each
+    (len(values0), len(values1), trials), each trial its own noise; cell [i, j] is
+    gamma_task0(0) = values0[i], gamma_task1(0) = values1[j], its label a goal's sequence, else
+    "C" after a wall contact, else the turns taken ("-" for none). With ``scale``, in the run's
+    maze with every corridor length times ``scale`` and trials as many times longer (as
+    :func:`retention`'s)."""
+    g0, g1 = np.meshgrid(np.asarray(values0, float), np.asarray(values1, float), indexing="ij")
     gamma = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
     maze, steps = (None, None) if scale == 1.0 else _scaled(cfg, scale)
     res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
                  cfg.eval.batch_size, progress, maze=maze and maze.to_dict(), steps=steps)
-    shape = (grid, grid, trials)
+    shape = (*g0.shape, trials)
     reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(shape)
-    return values, cell_labels(res).reshape(shape), reached
+    return np.asarray(cell_labels(res)).astype(str).reshape(shape), reached
 
 
 def _scaled(cfg: Config, scale: float):
@@ -159,7 +159,8 @@ def _evolved_sets(controller: Controller) -> list[dict]:
             for k, row in enumerate(evolved.reshape(len(evolved), -1))]
 
 
-def _counts(labels: np.ndarray) -> dict:
+def label_counts(labels: np.ndarray) -> dict:
+    """How many cells hold each label."""
     return {str(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
 
 
@@ -167,13 +168,14 @@ def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
                span: tuple[float, float] = (-10.0, 10.0), seed: int = 0,
                shuffles: int = 200, progress: str | None = None) -> dict:
     """Figure 5. Cell [i, j]: gamma_task0(0) = values[i], gamma_task1(0) = values[j]."""
-    values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
-                                             progress)
+    values = np.linspace(span[0], span[1], grid)
+    labels, reached = sequence_grid(pool, cfg, controller, lower, values, values, seed,
+                                    progress)
     labels, reached = labels[..., 0], reached[..., 0]
     return {"values": values.tolist(), "labels": labels.tolist(), "goal_reached":
             reached.tolist(), "order": topological_order(labels, np.random.default_rng(seed),
                                                           shuffles),
-            "counts": _counts(labels), "evolved_sets": _evolved_sets(controller)}
+            "counts": label_counts(labels), "evolved_sets": _evolved_sets(controller)}
 
 
 def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
@@ -189,10 +191,10 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     of its trials, the post-evaluation's rule for a stable set; with one trial, when the
     trial in each maze reaches the same goal."""
     rule = cfg.post_eval.stable_fraction
-    maps = []
+    values, maps = np.linspace(span[0], span[1], grid), []
     for f in (1.0, scale):
-        values, labels, reached = _sequence_grid(pool, cfg, controller, lower, grid, span, seed,
-                                                 progress and f"{progress} x{f:g}", f, trials)
+        labels, reached = sequence_grid(pool, cfg, controller, lower, values, values, seed,
+                                        progress and f"{progress} x{f:g}", f, trials)
         maps.append(_cell_modes(labels, reached))
     (own, share), (big, share_big) = maps
     same = (own == big) & (share >= rule) & (share_big >= rule)
@@ -203,8 +205,8 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
             "share": share.tolist(), "share_scaled": share_big.tolist(),
             "same": same.tolist(), "cells_same": int(same.sum()),
             "fraction_same": float(same.mean()),
-            "counts": _counts(own), "counts_scaled": _counts(big),
-            "counts_same": _counts(own[same]), "evolved_sets": _evolved_sets(controller)}
+            "counts": label_counts(own), "counts_scaled": label_counts(big),
+            "counts_same": label_counts(own[same]), "evolved_sets": _evolved_sets(controller)}
 
 
 def topological_order(labels: np.ndarray, rng: np.random.Generator, shuffles: int = 200) -> dict:

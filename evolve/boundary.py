@@ -55,7 +55,7 @@ import numpy as np
 
 from khepera_mj.controller import Controller, load_controller
 from khepera_mj.files import atomic_write_text
-from evolve.analysis import COLLISION, _sweep, cell_labels, refuse_existing
+from evolve.analysis import COLLISION, label_counts, refuse_existing, sequence_grid
 from evolve.config import Config
 from evolve.run import RunError, load_run
 
@@ -225,19 +225,7 @@ def polygon_labels(polygon: np.ndarray, values0, values1) -> np.ndarray:
     return np.where(inside, "in", "out")
 
 
-# ---------------------------------------------------------------------- sweeps
-def sequence_map(pool, cfg: Config, controller: Controller, lower, values0, values1,
-                 seed: int = 0, progress: str | None = None) -> np.ndarray:
-    """The turn sequence of one trial per cell, as in :func:`evolve.analysis.task_phase`:
-    cell [i, j] gamma_task0(0) = values0[i], gamma_task1(0) = values1[j]; a goal's sequence,
-    else "C" after a wall contact, else the turns taken ("-" for none)."""
-    g0, g1 = np.meshgrid(np.asarray(values0, float), np.asarray(values1, float), indexing="ij")
-    gamma = np.stack([g0.ravel(), g1.ravel()], axis=1)
-    res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
-                 cfg.eval.batch_size, progress)
-    return np.asarray(cell_labels(res)).astype(str).reshape(g0.shape)
-
-
+# ---------------------------------------------------------------------- zooms
 def zoom_point(labels: np.ndarray) -> tuple[int, int] | None:
     """The boundary cell whose 3 x 3 neighbourhood holds the most distinct labels (nearest the
     map's middle among equals); None for a map without a boundary."""
@@ -300,7 +288,7 @@ def measure(label_maps, span: tuple[float, float] = (-10.0, 10.0), seed: int = 0
                          "dimension_grids": grid_dimension(shuffled, spacings)}},
         "by_turns": {},
         "maps": [{"grid": n, "values": v.tolist(), "labels": m.tolist(),
-                  "boundary_cells": int(boundary_mask(m).sum()), "counts": _counts(m)}
+                  "boundary_cells": int(boundary_mask(m).sum()), "counts": label_counts(m)}
                  for n, v, m in zip(grids, values, maps)],
         "zooms": []}
     sequences = [s for s in present if s and set(s) <= {"L", "R"}]
@@ -321,7 +309,7 @@ def measure_zoom(labels, window: dict, magnification: float) -> dict:
     spacing = (window["range0"][1] - window["range0"][0]) / (lab.shape[0] - 1)
     return {**window, "magnification": magnification, "grid": int(lab.shape[0]),
             "values0": v0.tolist(), "values1": v1.tolist(), "labels": lab.tolist(),
-            "counts": _counts(lab), "boundary_cells": int(boundary_mask(lab).sum()),
+            "counts": label_counts(lab), "boundary_cells": int(boundary_mask(lab).sum()),
             "dimension": box_dimension(lab, spacing=spacing)}
 
 
@@ -342,8 +330,8 @@ def boundary_dimension(pool, cfg: Config, controller: Controller, lower,
     maps = []
     for n in grids:
         values = np.linspace(span[0], span[1], n)
-        maps.append(sequence_map(pool, cfg, controller, lower, values, values, seed,
-                                 progress and f"{progress} {n}x{n}"))
+        maps.append(sequence_grid(pool, cfg, controller, lower, values, values, seed,
+                                  progress and f"{progress} {n}x{n}")[0][..., 0])
     result = measure(maps, span, seed)
     result.update(noise=noise, zoom_factor=zoom_factor)
     parent = maps[-1]
@@ -352,14 +340,10 @@ def boundary_dimension(pool, cfg: Config, controller: Controller, lower,
         window = zoom_window(parent, v0, v1, zoom_factor)
         v0 = np.linspace(*window["range0"], grids[-1])
         v1 = np.linspace(*window["range1"], grids[-1])
-        parent = sequence_map(pool, cfg, controller, lower, v0, v1, seed,
-                              progress and f"{progress} zoom {z + 1}")
+        parent = sequence_grid(pool, cfg, controller, lower, v0, v1, seed,
+                               progress and f"{progress} zoom {z + 1}")[0][..., 0]
         result["zooms"].append(measure_zoom(parent, window, zoom_factor ** (z + 1)))
     return result
-
-
-def _counts(labels: np.ndarray) -> dict:
-    return {str(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
 
 
 # ---------------------------------------------------------------------- on run folders

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from evolve import boundary as b
-from evolve.analysis import task_phase
+from evolve.analysis import sequence_grid, task_phase
 from evolve.pool import SerialPool
 from evolve.run import load_run
 from cli_helper import TINY_EIGHT_GOAL, khepera
@@ -119,9 +119,12 @@ def test_the_sweep_is_the_task_phase_sweep(run):
     controller, cfg, _ = load_run(run)
     values = np.linspace(-10, 10, 3)
     with SerialPool() as pool:
-        ours = b.sequence_map(pool, cfg, controller, None, values, values)
+        ours, reached = sequence_grid(pool, cfg, controller, None, values, values)
         theirs = task_phase(pool, cfg, controller, None, grid=3, shuffles=1)
-    assert ours.tolist() == theirs["labels"]
+        more, _ = sequence_grid(pool, cfg, controller, None, values, values[:2], trials=2)
+    assert ours[..., 0].tolist() == theirs["labels"]
+    assert reached[..., 0].tolist() == theirs["goal_reached"]
+    assert more.shape == (3, 2, 2)  # [gamma_task0(0), gamma_task1(0), trial]
 
 
 def test_boundary_dimension_on_a_tiny_run(run, tmp_path):

@@ -178,8 +178,12 @@ def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
             "counts": label_counts(labels), "evolved_sets": _evolved_sets(controller)}
 
 
+EXPERIMENT3_SCALE = 2.0  # the corridor scale of experiment 3's enlarged maze
+
+
 def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
-              span: tuple[float, float] = (-10.0, 10.0), seed: int = 0, scale: float = 2.0,
+              span: tuple[float, float] = (-10.0, 10.0), seed: int = 0,
+              scale: float = EXPERIMENT3_SCALE,
               trials: int = 1, progress: str | None = None) -> dict:
     """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
     over gamma_task(0) a set takes the same sequence in both mazes. Retention measures the
@@ -443,7 +447,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False,
             motor_noise: bool | None = None,
-            scale: float = 2.0) -> tuple[dict, str, list[Path]]:
+            scale: float | None = None) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``.
@@ -452,7 +456,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
     default 5), per set (stability, default 100) or per cell and maze (scale-map, default 1).
-    ``scale``: scale-map's corridor scale."""
+    ``scale``: scale-map's corridor scale (default experiment 3's, 2)."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
@@ -490,12 +494,13 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                             for k, v in result["order"].items())
     elif name == "scale-map":
         result = scale_map(pool, cfg, controller, lower, grid=grid, span=span, seed=seed,
-                           scale=scale, trials=trials, progress=progress)
+                           scale=scale or EXPERIMENT3_SCALE, trials=trials,
+                           progress=progress)
         result["controller"] = controller.provenance  # the figure's title names it
         plots.plot_scale_map(result, figure)
         summary = (f"{result['cells_same']} of {len(result['same']) ** 2} cells "
                    f"({result['fraction_same']:.0%}) take the same sequence at corridor scale "
-                   f"{scale:g}: " + (", ".join(f"{k} {v}" for k, v in sorted(
+                   f"{result['scale']:g}: " + (", ".join(f"{k} {v}" for k, v in sorted(
                        result["counts_same"].items(), key=lambda kv: -kv[1])) or "none"))
     elif name == "stability":
         result = stability(pool, cfg, controller, lower, trials=trials, seed=seed,

@@ -50,10 +50,11 @@ def test_scale_map_compares_the_run_maze_map_with_the_scaled_one(runs, tmp_path)
     tp, sm, png = tmp_path / "f5.json", tmp_path / "sm.json", tmp_path / "sm.png"
     khepera("analyze", "task-phase", e, "--grid", 3, "--range", "-5,5", "--json", tp,
             "--out", tmp_path / "f5.png", "--workers", 1, "--quiet")
-    r = khepera("analyze", "scale-map", e, "--grid", 3, "--range", "-5,5", "--scale", 1.5,
+    r = khepera("analyze", "scale-map", e, "--grid", 3, "--range", "-5,5",
                 "--json", sm, "--out", png, "--workers", 2, "--quiet")
-    assert "take the same sequence at corridor scale 1.5" in r.stdout
+    assert "take the same sequence at corridor scale 2:" in r.stdout  # experiment 3's
     fig5, result = json.loads(tp.read_text()), json.loads(sm.read_text())
+    assert result["scale"] == 2
     assert result["labels"] == fig5["labels"]  # its first map is Figure 5's, cell for cell
     own, big = np.array(result["labels"]), np.array(result["labels_scaled"])
     reached = np.array(result["goal_reached"]) & np.array(result["goal_reached_scaled"])

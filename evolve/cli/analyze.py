@@ -52,7 +52,7 @@ def cmd_analyze(args) -> int:
                 trials=args.trials, seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
                 individual=args.individual, force=args.force, motor_noise=_motor_noise(args),
-                scale=args.scale or 2.0)
+                scale=args.scale)
     say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     return 0
 

@@ -57,7 +57,8 @@ def _pool_options(p, workers: bool = True) -> None:
 def _individual_options(p, what: str) -> None:
     p.add_argument("--generation", type=NONNEGATIVE, metavar="G",
                    help=f"{what} an individual of generation G of the run (from its "
-                        f"run.sqlite) instead of its best.json (default: best.json)")
+                        f"run.sqlite; G counts from 0 as history.csv does, so best_gen50.json "
+                        f"is of generation 49) instead of its best.json (default: best.json)")
     p.add_argument("--individual", type=NONNEGATIVE, metavar="I",
                    help="with --generation: individual I (default: the generation's fittest)")
 

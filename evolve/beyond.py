@@ -8,14 +8,15 @@ Under ``--out DIR`` (default ``results/beyond``), in this order, every seed of a
 a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
-     scale 2 is experiment 3) of the baseline at 50, 100 and 200; then multiscale,
+     scale 2 is experiment 3) of the baseline at 50, 100 and 200, with its task-phase and
+     scale maps (``--grid`` cells a side); then multiscale,
      multiscale-from-baseline and multiscale-credit (whose genomes start as the baseline's
      best at generation 50 of their seed), multiscale-band (whose genomes start as
      multiscale's best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
      bottom-up-lowpass, bottom-up-ir and bottom-up-lower (those nearest the target first),
      seeds 1-5, all nine to generation 50, then all nine to 100 (VARIANT/seedS,
-     post-evaluated at each), each analysed at each mark as it gets there; in
-     retention/NAME-seedS-genG.json and .png
+     post-evaluated at each), each analysed as the baseline at each mark as it gets there;
+     in retention/NAME-seedS-genG.json and .png, the maps in diagnosis/NAME-seedS-genG-KIND
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
@@ -63,12 +64,12 @@ class Study:
     def __init__(self, out: Path, study: Path, configs: Path = CONFIGS, seeds: int = 5,
                  pools=None, quiet: bool = False, population: int | None = None,
                  trial_steps: int | None = None, shrink: int = 1,
-                 grids=boundary.DEFAULT_GRIDS):
+                 grids=boundary.DEFAULT_GRIDS, grid: int = 21):
         self.out, self.study, self.configs = Path(out), Path(study), Path(configs)
         self.seeds = list(range(1, seeds + 1))
         self.pools, self.quiet = pools or pool_factory(), quiet
         self.population, self.trial_steps, self.shrink = population, trial_steps, shrink
-        self.grids = tuple(grids)
+        self.grids, self.grid = tuple(grids), grid
         lower = self.study / "exp2" / "seed1" / "lower.json"
         if not lower.exists():
             raise RunError(f"{lower}: missing; khepera beyond builds on a study: run khepera "
@@ -144,7 +145,14 @@ class Study:
                            f"post_eval_gen{self.g(generations)}.json").read_text())
 
     def retention(self, name: str, run: Path, s: int, generations: int) -> dict | None:
-        return self.analyse("retention", self.kept(run, generations),
+        """The retention analysis of a run's controller kept at a mark, and beside it (in
+        diagnosis/NAME-seedS-genG-KIND) the maps that say why: its task-phase map (Figure 5)
+        and its scale map (the same map at corridor scale 2, cell by cell)."""
+        kept = self.kept(run, generations)
+        for kind in ("task-phase", "scale-map"):
+            self.analyse(kind, kept, self.out / "diagnosis" /
+                         f"{name}-seed{s}-gen{generations}-{kind}", grid=self.grid)
+        return self.analyse("retention", kept,
                             self.out / "retention" / f"{name}-seed{s}-gen{generations}")
 
     def best_variant(self) -> str:
@@ -285,6 +293,21 @@ def summarize(st: Study) -> dict:
                 retention.setdefault(name, {})[str(g)] = _with_stats(rows)
     if retention:
         summary["retention"] = retention
+    maps = {}
+    for name in ("baseline",) + VARIANTS:
+        for g in (50, 100, 200):
+            rows = {}
+            for s in st.seeds:
+                r = read_json(st.out / "diagnosis" / f"{name}-seed{s}-gen{g}-scale-map.json")
+                if r is not None:  # the goals' sequences its map holds, and keeps at scale 2
+                    goals = {lab for labs, reached in zip(r["labels"], r["goal_reached"])
+                             for lab, ok in zip(labs, reached) if ok}
+                    rows[s] = {"sequences": len(goals), "cells_kept": r["fraction_same"],
+                               "sequences_kept": len(r["counts_same"])}
+            if rows:
+                maps.setdefault(name, {})[str(g)] = _with_stats(rows)
+    if maps:
+        summary["scale_maps"] = maps
     dims = {}
     for depth in (3, 4):
         rows = {}
@@ -325,6 +348,12 @@ def format_summary(summary: dict) -> str:
                          f"{fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
                          f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
                          f"{fmt_range(r['kept_x3'], '.0%')} ({_seeds(r)})")
+    for name, by_g in summary.get("scale_maps", {}).items():
+        for g, r in by_g.items():
+            lines.append(f"scale map, {name}, generation {g}: sequences in the map "
+                         f"{fmt_range(r['sequences'])}; cells kept at scale 2 "
+                         f"{fmt_range(r['cells_kept'], '.0%')}, in "
+                         f"{fmt_range(r['sequences_kept'])} sequences ({_seeds(r)})")
     for depth, r in summary.get("boundary_dimension", {}).items():
         lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'])} (smooth "
                      f"{fmt_range(r['smooth'])}, shuffled {fmt_range(r['shuffled'])}; "

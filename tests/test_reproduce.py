@@ -161,7 +161,8 @@ def test_reproduce_summary_of_a_study_just_begun_and_of_none(tmp_path):
 def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     out = study.parent / "beyond"
     cmd = ("beyond", "--study", study, "--out", out, "--seeds", "1", "--population", "4",
-           "--trial-steps", "40", "--shrink", "100", "--grids", "5,9", "--workers", "1")
+           "--trial-steps", "40", "--shrink", "100", "--grids", "5,9", "--grid", "3",
+           "--workers", "1")
     r = khepera(*cmd)
     # the baseline's generation-200 analysis waits: this study stopped at generation 2
     assert "best_gen2.json is not there yet" not in r.stderr
@@ -174,6 +175,12 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert (out / "multiscale-band" / "seed1" / "lower.json").read_bytes() == \
         (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
+    # beside each retention analysis its task-phase and scale maps, 3 x 3 cells here
+    assert set(summary["scale_maps"]) == set(summary["retention"])
+    for kind in ("task-phase", "scale-map"):
+        r = json.loads((out / "diagnosis" / f"multiscale-band-seed1-gen50-{kind}.json")
+                       .read_text())
+        assert len(r["labels"]) == 3 and {len(row) for row in r["labels"]} == {3}
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]
     assert "top_level_split" not in summary["goals"]["two-level-same-neurons"]["50"]
@@ -192,6 +199,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                 "--shrink", "100")
     assert r.stdout.startswith("retention, baseline, generation 50: stable goals")
     assert re.search(r"stable sets kept at scale 1\.5 \d+% \(\d+%-\d+%\), 2 \d+%", r.stdout)
+    assert re.search(r"scale map, multiscale, generation 50: sequences in the map \d", r.stdout)
     assert "(1 seed)" in r.stdout and "seeds)" not in r.stdout
 
 

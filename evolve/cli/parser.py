@@ -244,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="divide every generation count by N, to try the pipeline (default 1)")
     by.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
                     help="boundary-dimension's grids (default %(default)s)")
+    by.add_argument("--grid", type=POSITIVE, default=21,
+                    help="the task-phase and scale maps' cells per side (default 21)")
     by.set_defaults(func=cmd_beyond)
 
     b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")

@@ -169,7 +169,7 @@ def cmd_beyond(args) -> int:
     options = dict(configs=Path(args.configs), seeds=args.seeds, pools=_pools(args),
                    quiet=args.quiet > 0, population=args.population,
                    trial_steps=args.trial_steps, shrink=args.shrink,
-                   grids=boundary.parse_grids(args.grids))
+                   grids=boundary.parse_grids(args.grids), grid=args.grid)
     out = Path(args.out)
     if args.summary:
         if not out.is_dir():

@@ -199,3 +199,31 @@ def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tm
     (st.out / "retention" / "multiscale-tiebreak-seed2-gen100.json").write_text(json.dumps(
         {"scales": {"2": {"fraction": 0.7}}}))  # median 0.7: none meets it; the most kept
     assert st.best_variant() == "multiscale"
+
+
+def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "band_by_hand", ROOT / "examples" / "beyond" / "probes" / "band_by_hand.py")
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    from evolve.analysis import sequence_grid
+    from evolve.run import load_run
+    src, own, lower = load_run(probe.RUN)  # multiscale seed 1's best, committed
+    band = load_config(probe.BAND).network
+    cfg = own.replace(network={"add_groups": band.add_groups,
+                               "connections": band.connections + [["lower", "band"]]})
+    arch = cfg.network.architecture()
+    off = probe.with_band(src, arch, "control", 0, 0.3, 0, 0)
+    on = probe.with_band(src, arch, "lower", 20, 0.3, 1, 0)
+    n = len(src.parameters["tau"])
+    np.testing.assert_array_equal(off.parameters["W"][:n, :n], src.parameters["W"])
+    assert not off.parameters["W"][:, n:].any()
+    assert on.parameters["W"][probe.B0, probe.C1] == -20
+    assert (on.parameters["W"][probe.LOWER, probe.B0] ==
+            np.asarray(src.parameters["W"])[probe.LOWER, probe.C0]).all()
+    values = np.array([-6.0, 4.0])  # the band unset, the same trials as the run's own network
+    with SerialPool() as pool:
+        theirs = sequence_grid(pool, own, src, lower, values, values[:1])
+        ours = sequence_grid(pool, cfg, off, lower, values, values[:1])
+    assert ours[0].tolist() == theirs[0].tolist() and ours[1].tolist() == theirs[1].tolist()

@@ -210,9 +210,7 @@ def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set
     from evolve.analysis import sequence_grid
     from evolve.run import load_run
     src, own, lower = load_run(probe.RUN)  # multiscale seed 1's best, committed
-    band = load_config(probe.BAND).network
-    cfg = own.replace(network={"add_groups": band.add_groups,
-                               "connections": band.connections + [["lower", "band"]]})
+    cfg = probe.band_config(own)
     arch = cfg.network.architecture()
     off = probe.with_band(src, arch, "control", 0, 0.3, 0, 0)
     on = probe.with_band(src, arch, "lower", 20, 0.3, 1, 0)
@@ -222,6 +220,9 @@ def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set
     assert on.parameters["W"][probe.B0, probe.C1] == -20
     assert (on.parameters["W"][probe.LOWER, probe.B0] ==
             np.asarray(src.parameters["W"])[probe.LOWER, probe.C0]).all()
+    gated = probe.with_band(src, arch, "junction", 20, 0.3, 10, -2)
+    assert gated.parameters["V"][probe.B0, probe.SIDE] == -probe.GATE
+    assert gated.parameters["W"][probe.C0, probe.B0] == 10 and not on.parameters["V"][n:].any()
     values = np.array([-6.0, 4.0])  # the band unset, the same trials as the run's own network
     with SerialPool() as pool:
         theirs = sequence_grid(pool, own, src, lower, values, values[:1])

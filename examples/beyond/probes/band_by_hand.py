@@ -7,14 +7,15 @@ neurons to that controller and sets one of them by hand, b = sigmoid(k (t1 - c1)
 the rest of the network unchanged: a second threshold t1 on the count. It feeds c0 with weight
 w0 and c1 with w1 (route "control", as multiscale-band's network can), or the lower level as
 c0 does, times w0 (route "lower", a connection that network lacks), so that the count does not
-hear it. For each setting it sweeps Figure 5's map over gamma_task(0)
-(``--grid`` cells a side, one trial a cell) in the maze and with every corridor doubled, and
+hear it, or c0 and c1 only where a junction opens (route "junction", gated by a side sensor).
+For each setting it sweeps Figure 5's map over gamma_task(0) (``--grid`` cells a side, one
+trial a cell) in the maze and with every corridor doubled, and
 records the goals' sequences in the maze map and those kept at both scales (same goal in both
 mazes). The genome's weights are in [-5, 5]; k = 20 and w0 = 10 are outside it.
 
     python examples/beyond/probes/band_by_hand.py [--grid 11] [--json FILE]
 
-(default FILE: results/beyond/diagnosis/band-by-hand.json; about 8 minutes on 2 cores)
+(default FILE: results/beyond/diagnosis/band-by-hand.json; about 12 minutes on 2 cores)
 """
 from __future__ import annotations
 
@@ -36,14 +37,18 @@ RUN = ROOT / "results" / "beyond" / "multiscale" / "seed1" / "best_gen50.json"
 BAND = ROOT / "examples" / "beyond" / "multiscale-band.toml"
 C0, C1, B0 = 6, 7, 12  # neuron indices: control neurons, the first band neuron
 LOWER = slice(0, 6)  # the lower level: motor and lower hidden neurons
+SIDE, GATE = 5, 20  # the right side IR sensor (90 degrees), and the weight a junction gate takes
 # (route, k, t1, w0, w1): "control", b feeds c0 (w0) and c1 (w1), as multiscale-band's
 # network can; "lower", b feeds the lower level as c0 does, times w0 (a connection
-# multiscale-band's network lacks), so the count does not hear it
+# multiscale-band's network lacks), so the count does not hear it; "junction", as "control"
+# but b also hears the right side sensor, which reads 0.1-0.5 along a corridor and 0 where a
+# junction opens, so b is on only at a junction (IR to the band: another change)
 SETTINGS = [("control", 0, 0.3, 0, 0)] + [
     ("control", 5, t, 5, w1) for t in (0.2, 0.3, 0.4) for w1 in (-1, -2)] + [
     ("control", 20, t, w0, w1) for t in (0.25, 0.3, 0.35) for w0 in (5, 10)
     for w1 in (-1, -2, -3)] + [
-    ("lower", k, t, w0, 0) for k in (5, 20) for t in (0.25, 0.3, 0.35) for w0 in (0.5, 1)]
+    ("lower", k, t, w0, 0) for k in (5, 20) for t in (0.25, 0.3, 0.35) for w0 in (0.5, 1)] + [
+    ("junction", 20, t, w0, w1) for t in (0.25, 0.35, 0.5) for w0 in (5, 10) for w1 in (0, -2)]
 
 
 def with_band(src: Controller, arch, route: str, k: float, t1: float, w0: float,
@@ -54,12 +59,23 @@ def with_band(src: Controller, arch, route: str, k: float, t1: float, w0: float,
     W, V = np.zeros((n, n)), np.zeros((n, p["V"].shape[1]))
     tau[:m], theta[:m], W[:m, :m], V[:m] = p["tau"], p["theta"], p["W"], p["V"]
     W[B0, C1], theta[B0] = -k, k * t1  # b = sigmoid(k (t1 - c1))
-    if route == "control":
+    if route == "junction":  # and on only where the right side sensor sees no wall (< 0.15)
+        W[C0, B0], W[C1, B0] = w0, w1
+        V[B0, SIDE], theta[B0] = -GATE, k * t1 + GATE * 0.15
+    elif route == "control":
         W[C0, B0], W[C1, B0] = w0, w1
     else:
         W[LOWER, B0] = w0 * W[LOWER, C0]
     return Controller(arch, src.experiment, {**p, "tau": tau, "theta": theta, "W": W, "V": V},
                       frozen=src.frozen, control_dt=src.control_dt)
+
+
+def band_config(own):
+    """The run's config with multiscale-band's band neurons, and the connections and IR
+    inputs every route needs."""
+    band = load_config(BAND).network
+    return own.replace(network={"add_groups": band.add_groups, "inputs": ["lower", "band"],
+                                "connections": band.connections + [["lower", "band"]]})
 
 
 def goals(labels, reached) -> set[str]:
@@ -69,14 +85,13 @@ def goals(labels, reached) -> set[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid", type=int, default=11)
-    ap.add_argument("--route", choices=("control", "lower"), help="only this route's settings")
+    ap.add_argument("--route", choices=("control", "lower", "junction"),
+                    help="only this route's settings")
     ap.add_argument("--json", type=Path,
                     default=ROOT / "results" / "beyond" / "diagnosis" / "band-by-hand.json")
     args = ap.parse_args()
     src, own, lower = load_run(RUN)
-    band = load_config(BAND).network
-    cfg = own.replace(network={"add_groups": band.add_groups,
-                               "connections": band.connections + [["lower", "band"]]})
+    cfg = band_config(own)
     arch = cfg.network.architecture()
     record = {"run": str(RUN.relative_to(ROOT)), "grid": args.grid, "settings": []}
     with SerialPool() as pool:

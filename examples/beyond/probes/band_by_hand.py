@@ -27,10 +27,14 @@ import numpy as np
 
 from evolve.analysis import _sweep, cell_labels, sequence_grid
 from evolve.config import load_config
+from evolve.episodes import trial_spec
+from evolve.evaluate import Evaluator
 from evolve.pool import SerialPool
 from evolve.run import load_run
 from khepera_mj.controller import Controller
 from khepera_mj.files import atomic_write_text
+from khepera_mj.maze import enlarged
+from replay.episode import run_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 RUN = ROOT / "results" / "beyond" / "multiscale" / "seed1" / "best_gen50.json"
@@ -78,6 +82,23 @@ def band_config(own):
                                 "connections": band.connections + [["lower", "band"]]})
 
 
+def count_at_junctions(src: Controller, own, before: int = 40) -> list[dict]:
+    """The count, c1, ``before`` steps ahead of each junction, for each of the run's sets in
+    the maze and in the doubled maze (one trial each, as ``khepera render --task-set K
+    [--enlarged]``): how far the count drifts with the corridors' length."""
+    task, rows = Evaluator(own).task, []
+    for k in range(len(src.parameters["gamma_task0_sets"])):
+        row = {"set": k}
+        for name, maze, steps in (("maze", None, None),
+                                  ("doubled", enlarged(own.maze.params()), 2 * task.steps)):
+            rec = run_trial(src, trial_spec(own, src, task, epoch=k, maze=maze, steps=steps))
+            at = [step for step, kind, _ in rec.events if kind == "junction"]
+            row[name] = {"goal": rec.result.get("goal"), "c1": [
+                round(float(rec.activity[max(j - before, 0), C1]), 3) for j in at]}
+        rows.append(row)
+    return rows
+
+
 def goals(labels, reached) -> set[str]:
     return {str(x) for x in np.asarray(labels)[np.asarray(reached)]}
 
@@ -93,7 +114,12 @@ def main() -> None:
     src, own, lower = load_run(RUN)
     cfg = band_config(own)
     arch = cfg.network.architecture()
-    record = {"run": str(RUN.relative_to(ROOT)), "grid": args.grid, "settings": []}
+    record = {"run": str(RUN.relative_to(ROOT)), "grid": args.grid, "settings": [],
+              "count": count_at_junctions(src, own)}
+    for row in record["count"]:
+        print(f"set {row['set']:>2}: c1 ahead of its junctions "
+              + "; ".join(f"{m} {row[m]['goal']} " + " ".join(f"{x:.2f}" for x in row[m]["c1"])
+                          for m in ("maze", "doubled")), flush=True)
     with SerialPool() as pool:
         a = np.linspace(0.02, 0.98, 13)  # the turns with the control neurons held
         g0, g1 = np.meshgrid(a, a, indexing="ij")

@@ -272,41 +272,42 @@ def _with_stats(rows: dict) -> dict:
     return out
 
 
+def _retention_row(r: dict) -> dict:
+    if "error" in r:  # no stable set to test: none kept
+        return {"stable_goals": 0, **{f"kept_x{f}": 0.0 for f in ("1.5", "2", "3")}}
+    return {"stable_goals": r["stable_goals_original"],
+            **{f"kept_x{f}": v["fraction"] for f, v in r["scales"].items()}}
+
+
+def _map_row(r: dict) -> dict:
+    """The goals' sequences a scale map holds in the maze, the cells kept at scale 2 and the
+    sequences they hold."""
+    goals = {lab for labs, reached in zip(r["labels"], r["goal_reached"])
+             for lab, ok in zip(labs, reached) if ok}
+    return {"sequences": len(goals), "cells_kept": r["fraction_same"],
+            "sequences_kept": len(r["counts_same"])}
+
+
+def _by_mark(st: Study, folder: str, suffix: str, row) -> dict:
+    """{name: {mark: stats of ``row(record)`` over the seeds}} for the baseline and every
+    variant at generations 50, 100 and 200, from OUT/FOLDER/NAME-seedS-genG{suffix}.json."""
+    out: dict = {}
+    for name in ("baseline",) + VARIANTS:
+        for g in (50, 100, 200):
+            rows = {s: row(r) for s in st.seeds if (r := read_json(
+                st.out / folder / f"{name}-seed{s}-gen{g}{suffix}.json")) is not None}
+            if rows:
+                out.setdefault(name, {})[str(g)] = _with_stats(rows)
+    return out
+
+
 def summarize(st: Study) -> dict:
     """Every number BEYOND.md reports, from whatever part of the study is done; written to
     OUT/summary.json."""
     summary: dict = {"seeds": st.seeds, "study": str(st.study), "shrink": st.shrink}
-    retention = {}
-    for name in ("baseline",) + VARIANTS:
-        for g in (50, 100, 200):
-            rows = {}
-            for s in st.seeds:
-                r = read_json(st.out / "retention" / f"{name}-seed{s}-gen{g}.json")
-                if r is None:
-                    continue
-                if "error" in r:
-                    rows[s] = {"stable_goals": 0, **{f"kept_x{f}": 0.0 for f in ("1.5", "2", "3")}}
-                else:
-                    rows[s] = {"stable_goals": r["stable_goals_original"],
-                               **{f"kept_x{f}": v["fraction"] for f, v in r["scales"].items()}}
-            if rows:
-                retention.setdefault(name, {})[str(g)] = _with_stats(rows)
-    if retention:
+    if retention := _by_mark(st, "retention", "", _retention_row):
         summary["retention"] = retention
-    maps = {}
-    for name in ("baseline",) + VARIANTS:
-        for g in (50, 100, 200):
-            rows = {}
-            for s in st.seeds:
-                r = read_json(st.out / "diagnosis" / f"{name}-seed{s}-gen{g}-scale-map.json")
-                if r is not None:  # the goals' sequences its map holds, and keeps at scale 2
-                    goals = {lab for labs, reached in zip(r["labels"], r["goal_reached"])
-                             for lab, ok in zip(labs, reached) if ok}
-                    rows[s] = {"sequences": len(goals), "cells_kept": r["fraction_same"],
-                               "sequences_kept": len(r["counts_same"])}
-            if rows:
-                maps.setdefault(name, {})[str(g)] = _with_stats(rows)
-    if maps:
+    if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
     dims = {}
     for depth in (3, 4):
@@ -342,18 +343,18 @@ def _seeds(r: dict) -> str:
 
 def format_summary(summary: dict) -> str:
     lines = []
-    for name, by_g in summary.get("retention", {}).items():
-        for g, r in by_g.items():
-            lines.append(f"retention, {name}, generation {g}: stable goals "
-                         f"{fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
-                         f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
-                         f"{fmt_range(r['kept_x3'], '.0%')} ({_seeds(r)})")
-    for name, by_g in summary.get("scale_maps", {}).items():
-        for g, r in by_g.items():
-            lines.append(f"scale map, {name}, generation {g}: sequences in the map "
-                         f"{fmt_range(r['sequences'])}; cells kept at scale 2 "
-                         f"{fmt_range(r['cells_kept'], '.0%')}, in "
-                         f"{fmt_range(r['sequences_kept'])} sequences ({_seeds(r)})")
+    by_mark = (("retention", "retention", lambda r: (
+        f"stable goals {fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
+        f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
+        f"{fmt_range(r['kept_x3'], '.0%')}")),
+        ("scale_maps", "scale map", lambda r: (
+            f"sequences in the map {fmt_range(r['sequences'])}; cells kept at scale 2 "
+            f"{fmt_range(r['cells_kept'], '.0%')}, in {fmt_range(r['sequences_kept'])} "
+            f"sequences")))
+    for key, label, line in by_mark:
+        for name, by_g in summary.get(key, {}).items():
+            for g, r in by_g.items():
+                lines.append(f"{label}, {name}, generation {g}: {line(r)} ({_seeds(r)})")
     for depth, r in summary.get("boundary_dimension", {}).items():
         lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'])} (smooth "
                      f"{fmt_range(r['smooth'])}, shuffled {fmt_range(r['shuffled'])}; "

@@ -27,6 +27,9 @@ def _study_options(p, out: str, steps: str = "") -> None:
     p.add_argument("--trial-steps", type=POSITIVE, metavar="N",
                    help=f"shorter trials, to try the pipeline quickly (default: the "
                         f"configs'{steps})")
+    p.add_argument("--grid", type=POSITIVE, default=21,
+                   help="cells per side of the analyses' maps (reproduce: Figures 3 and 5; "
+                        "beyond: the task-phase and scale maps) (default 21)")
     p.add_argument("--summary", action="store_true",
                    help="run nothing: write summary.json from the parts of the study that are "
                         "done, and print it (default off)")
@@ -228,8 +231,6 @@ def build_parser() -> argparse.ArgumentParser:
     p2.add_argument("--exp2-generations", type=POSITIVE,
                     help="a shorter experiment 2, post-evaluated half-way and at its end "
                          "(default 50: at 24 and 50)")
-    p2.add_argument("--grid", type=POSITIVE, default=21,
-                    help="analysis grid cells per side (default 21)")
     p2.set_defaults(func=cmd_reproduce)
 
     by = sub.add_parser("beyond", help="the beyond-the-paper study of BEYOND.md, on a study of "
@@ -244,8 +245,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help="divide every generation count by N, to try the pipeline (default 1)")
     by.add_argument("--grids", default=",".join(map(str, boundary.DEFAULT_GRIDS)),
                     help="boundary-dimension's grids (default %(default)s)")
-    by.add_argument("--grid", type=POSITIVE, default=21,
-                    help="the task-phase and scale maps' cells per side (default 21)")
     by.set_defaults(func=cmd_beyond)
 
     b = sub.add_parser("bench", help="evaluation throughput vs MuJoCo's limit and a naive loop")

@@ -63,13 +63,12 @@ def with_band(src: Controller, arch, route: str, k: float, t1: float, w0: float,
     W, V = np.zeros((n, n)), np.zeros((n, p["V"].shape[1]))
     tau[:m], theta[:m], W[:m, :m], V[:m] = p["tau"], p["theta"], p["W"], p["V"]
     W[B0, C1], theta[B0] = -k, k * t1  # b = sigmoid(k (t1 - c1))
-    if route == "junction":  # and on only where the right side sensor sees no wall (< 0.15)
-        W[C0, B0], W[C1, B0] = w0, w1
-        V[B0, SIDE], theta[B0] = -GATE, k * t1 + GATE * 0.15
-    elif route == "control":
-        W[C0, B0], W[C1, B0] = w0, w1
-    else:
+    if route == "lower":
         W[LOWER, B0] = w0 * W[LOWER, C0]
+    else:
+        W[C0, B0], W[C1, B0] = w0, w1
+    if route == "junction":  # and on only where the right side sensor sees no wall (< 0.15)
+        V[B0, SIDE], theta[B0] = -GATE, k * t1 + GATE * 0.15
     return Controller(arch, src.experiment, {**p, "tau": tau, "theta": theta, "W": W, "V": V},
                       frozen=src.frozen, control_dt=src.control_dt)
 

@@ -126,6 +126,17 @@ def test_the_band_neurons_hear_the_count_and_feed_only_the_control_neurons():
         ("band", "control"), ("band", "higher"), ("control", "band")}
 
 
+def test_the_counter_hears_only_the_ir_itself_and_the_higher_level():
+    # nothing the turns drive (the control neurons, the lower level) reaches it but through
+    # the sensors, so reading it does not move it
+    arch = load_config(ROOT / "examples" / "beyond" / "multiscale-counter.toml") \
+        .network.architecture()
+    assert [(g.name, g.size, g.level) for g in arch.neurons][-1] == ("counter", 2, "counter")
+    assert {c for c in arch.connections if "counter" in c} == {
+        ("counter", "counter"), ("counter", "higher"), ("control", "counter")}
+    assert "counter" in arch.inputs
+
+
 def test_sixteen_goals_with_a_variant_s_changes_takes_its_network_genome_and_fitness(tmp_path):
     path = bare_study(tmp_path).merged("sixteen-goals", "bottom-up-lowpass")
     cfg = load_config(path)

@@ -170,10 +170,13 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert set(summary["retention"]) == {"baseline", "bottom-up-lower", "bottom-up-lowpass",
                                          "bottom-up-ir", "multiscale", "multiscale-lowpass",
                                          "multiscale-tiebreak", "multiscale-from-baseline",
-                                         "multiscale-credit", "multiscale-band"}
-    # multiscale-band's run starts from multiscale's (STARTS), the others' from the study's
-    assert (out / "multiscale-band" / "seed1" / "lower.json").read_bytes() == \
-        (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
+                                         "multiscale-credit", "multiscale-band",
+                                         "multiscale-counter"}
+    # multiscale-band's and -counter's runs start from multiscale's (STARTS), the others'
+    # from the study's
+    for v in ("multiscale-band", "multiscale-counter"):
+        assert (out / v / "seed1" / "lower.json").read_bytes() == \
+            (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
     # beside each retention analysis its task-phase and scale maps, 3 x 3 cells here
     assert set(summary["scale_maps"]) == set(summary["retention"])

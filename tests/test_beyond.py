@@ -239,3 +239,27 @@ def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set
         theirs = sequence_grid(pool, own, src, lower, values, values[:1])
         ours = sequence_grid(pool, cfg, off, lower, values, values[:1])
     assert ours[0].tolist() == theirs[0].tolist() and ours[1].tolist() == theirs[1].tolist()
+
+
+def test_the_added_neurons_probe_cuts_only_the_added_group_s_weights_to_the_control_neurons():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "added_neurons", ROOT / "examples" / "beyond" / "probes" / "added_neurons.py")
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    from evolve.run import load_run
+    # multiscale-counter seed 1's best, committed: its set 2 takes RLL, and RRR without the
+    # counter's drive (BEYOND.md)
+    src, own, _ = load_run(ROOT / "results" / "beyond" / "multiscale-counter" / "seed1" /
+                           "best_gen50.json")
+    block = (slice(6, 8), slice(12, 14))  # control <- counter
+    cut = probe.cut(src, block)
+    diff = np.asarray(cut.parameters["W"]) != np.asarray(src.parameters["W"])
+    assert diff[block].all() and diff.sum() == 4
+    record = probe.probe(src, own, seeds=(0,), sets=[2])
+    assert record["group"] == "counter" and record["trials"] == 2
+    maze = record["sets"][0]
+    assert maze["maze"] == "maze" and maze["goals"] != maze["goals_cut"]
+    assert len(maze["max"]) == 2 and len(maze["drive_swing"]) == 2
+    again = probe.probe(cut, own, seeds=(0,), sets=[2])  # nothing left to cut
+    assert again["same_goal_cut"] == again["trials"]

@@ -263,3 +263,48 @@ def test_the_added_neurons_probe_cuts_only_the_added_group_s_weights_to_the_cont
     assert len(maze["max"]) == 2 and len(maze["drive_swing"]) == 2
     again = probe.probe(cut, own, seeds=(0,), sets=[2])  # nothing left to cut
     assert again["same_goal_cut"] == again["trials"]
+
+
+def _probe(name):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        name, ROOT / "examples" / "beyond" / "probes" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_counter_by_hand_probe_steps_its_counter_as_the_network_does():
+    from khepera_mj.ctrnn import CTRNN
+    probe = _probe("counter_by_hand")
+    rng = np.random.default_rng(0)
+    tau, theta, W, V = probe.decode(rng.random((3, probe.N_PAR)))
+    ir, at = rng.random((2, 60, 8)), np.array([[5, 30, 59], [0, 1, 2]])
+    lv = probe.levels(tau, theta, W, V, ir, at)  # (3 counters, 2 trials, 3 steps, 2 neurons)
+    for b in range(2):
+        net = CTRNN(tau, theta, W, V)
+        net.reset(np.zeros((3, 2)))
+        acts = np.stack([net.step(np.repeat(ir[b, t][None], 3, 0)).copy() for t in range(60)])
+        np.testing.assert_allclose(lv[:, b], acts[at[b]].transpose(1, 0, 2), atol=1e-12)
+    sep, gap, which = probe.scores(lv)
+    assert sep.shape == gap.shape == (3,) and set(which[:, 1]) <= {-1, 1}
+
+
+def test_multiscale_counter_fitted_starts_every_genome_with_the_fitted_counter(tmp_path):
+    from khepera_mj.controller import load_controller
+    start = load_controller(ROOT / "results" / "beyond" / "diagnosis" /
+                            "counter-by-hand-start.json")
+    cfg = tiny(ROOT / "examples" / "beyond" / "probes" / "multiscale-counter-fitted.toml") \
+        .replace(fitness={"task_sets": 12})  # the start's sets, seeded
+    run = Run(cfg, tmp_path / "run", lower=start)
+    c, control = slice(12, 14), slice(6, 8)
+    for genome in run.state.population:
+        p = run.evaluator.layout.decode(genome)
+        for key in ("tau", "theta", "V"):
+            np.testing.assert_array_equal(p[key][c], start.parameters[key][c], err_msg=key)
+        np.testing.assert_array_equal(p["W"][c], start.parameters["W"][c])  # its inputs
+        np.testing.assert_array_equal(p["W"][control, :12], start.parameters["W"][control, :12])
+    readings = [run.evaluator.layout.decode(g)["W"][control, c] for g in run.state.population]
+    assert not all((r == readings[0]).all() for r in readings)  # the reading starts random
+    run.evolve(SerialPool())
+    assert len(run.history) == 1

@@ -303,8 +303,7 @@ def test_multiscale_counter_fitted_starts_every_genome_with_the_fitted_counter(t
         for key in ("tau", "theta", "V"):
             np.testing.assert_array_equal(p[key][c], start.parameters[key][c], err_msg=key)
         np.testing.assert_array_equal(p["W"][c], start.parameters["W"][c])  # its inputs
-        np.testing.assert_array_equal(p["W"][control, :12], start.parameters["W"][control, :12])
-    readings = [run.evaluator.layout.decode(g)["W"][control, c] for g in run.state.population]
-    assert not all((r == readings[0]).all() for r in readings)  # the reading starts random
+        np.testing.assert_array_equal(p["W"][control], start.parameters["W"][control])
+    assert 0 < np.abs(start.parameters["W"][control, c]).max() < 0.02  # the reading: near 0
     run.evolve(SerialPool())
     assert len(run.history) == 1

@@ -212,12 +212,18 @@ def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tm
     assert st.best_variant() == "multiscale"
 
 
-def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set():
+def _probe(name):
+    """A probe script of examples/beyond/probes, imported as a module."""
     import importlib.util
     spec = importlib.util.spec_from_file_location(
-        "band_by_hand", ROOT / "examples" / "beyond" / "probes" / "band_by_hand.py")
-    probe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(probe)
+        name, ROOT / "examples" / "beyond" / "probes" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set():
+    probe = _probe("band_by_hand")
     from evolve.analysis import sequence_grid
     from evolve.run import load_run
     src, own, lower = load_run(probe.RUN)  # multiscale seed 1's best, committed
@@ -242,11 +248,7 @@ def test_the_band_by_hand_probe_adds_a_band_that_changes_nothing_until_it_is_set
 
 
 def test_the_added_neurons_probe_cuts_only_the_added_group_s_weights_to_the_control_neurons():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(
-        "added_neurons", ROOT / "examples" / "beyond" / "probes" / "added_neurons.py")
-    probe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(probe)
+    probe = _probe("added_neurons")
     from evolve.run import load_run
     # multiscale-counter seed 1's best, committed: its set 2 takes RLL, and RRR without the
     # counter's drive (BEYOND.md)
@@ -263,15 +265,6 @@ def test_the_added_neurons_probe_cuts_only_the_added_group_s_weights_to_the_cont
     assert len(maze["max"]) == 2 and len(maze["drive_swing"]) == 2
     again = probe.probe(cut, own, seeds=(0,), sets=[2])  # nothing left to cut
     assert again["same_goal_cut"] == again["trials"]
-
-
-def _probe(name):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(
-        name, ROOT / "examples" / "beyond" / "probes" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_the_counter_by_hand_probe_steps_its_counter_as_the_network_does():

@@ -42,9 +42,8 @@ def cut(src: Controller, block: tuple[slice, slice]) -> Controller:
 def probe(src: Controller, own, seeds=SEEDS, sets=None) -> dict:
     task = Evaluator(own).task
     group = own.network.add_groups[0][0]
-    first = run_trial(src, trial_spec(own, src, task, epoch=0, steps=1))
-    (a, b), (c0, c1) = first.groups[group], first.groups["control"]
-    block = (slice(c0, c1), slice(a, b))
+    groups = src.architecture.groups
+    block = (groups["control"], groups[group])
     without = cut(src, block)
     w = np.asarray(src.parameters["W"], float)[block]
     rows, same, total = [], 0, 0
@@ -59,7 +58,7 @@ def probe(src: Controller, own, seeds=SEEDS, sets=None) -> dict:
                 row["goals"].append(rec.result.get("goal"))
                 row["goals_cut"].append(run_trial(without, spec).result.get("goal"))
                 if s == seeds[0]:
-                    act = rec.activity[:, a:b]
+                    act = rec.activity[:, block[1]]
                     drive = act @ w.T
                     row |= {"max": act.max(0).round(3).tolist(),
                             "mean": act.mean(0).round(3).tolist(),

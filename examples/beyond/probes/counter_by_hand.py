@@ -121,9 +121,10 @@ def stack(rows):
     return ir, np.array([[j - AHEAD for j in r["junctions"]] for r in rows])
 
 
-def with_counter(src: Controller, own, x: np.ndarray):
+def with_counter(src: Controller, own, lower: Controller, x: np.ndarray):
     """multiscale-counter's network on ``own``, and ``src`` with the counter ``x`` in it (no
-    weight to the control neurons, none from the higher level), quantised to the genome."""
+    weight to the control neurons, none from the higher level), quantised to the genome of that
+    network on ``lower``."""
     net = load_config(COUNTER).network
     cfg = own.replace(network={"add_groups": net.add_groups, "inputs": net.inputs,
                                "connections": net.connections})
@@ -135,11 +136,11 @@ def with_counter(src: Controller, own, x: np.ndarray):
             "V": np.zeros((n, p["V"].shape[1]))}
     full["tau"][:m], full["theta"][:m], full["W"][:m, :m], full["V"][:m] = \
         p["tau"], p["theta"], p["W"], p["V"]
-    c = slice(m, m + 2)
+    c = arch.groups["counter"]
     full["tau"][c], full["theta"][c], full["W"][c, c], full["V"][c] = tau, theta, W, V
     start = Controller(arch, src.experiment, {**p, **full}, frozen=src.frozen,
                        control_dt=src.control_dt)
-    layout = Evaluator(cfg, load_run(RUN)[2]).layout
+    layout = Evaluator(cfg, lower).layout
     quantised = layout.decode(layout.encode(start.parameters))
     return cfg, Controller(arch, src.experiment, quantised, frozen=src.frozen,
                            control_dt=src.control_dt, provenance={
@@ -153,15 +154,15 @@ def main() -> None:
     ap.add_argument("--json", type=Path,
                     default=ROOT / "results" / "beyond" / "diagnosis" / "counter-by-hand.json")
     args = ap.parse_args()
-    src, own, _ = load_run(RUN)
+    src, own, lower = load_run(RUN)
     rows = trials(src, own)
     fit_rows = [r for r in rows if r["seed"] == 0]
     x = fit(*stack(fit_rows), args.generations)
-    cfg, start = with_counter(src, own, x)
+    cfg, start = with_counter(src, own, lower, x)
     closed = trials(start, cfg)
-    ir, at = stack(closed)
-    a, b = closed[0]["rec"].groups["counter"]
-    lv = np.stack([[r["rec"].activity[t, a:b] for t in j] for r, j in zip(closed, at)])[None]
+    c = start.architecture.groups["counter"]
+    lv = np.stack([[r["rec"].activity[j - AHEAD, c] for j in r["junctions"]]
+                   for r in closed])[None]
     sep, gap, which = scores(lv)
     n, sign = int(which[0, 0]), int(which[0, 1])
     per = {m: {"min": lv[0, [r["maze"] == m for r in closed], :, n].min(0).round(3).tolist(),

@@ -300,3 +300,19 @@ def test_multiscale_counter_fitted_starts_every_genome_with_the_fitted_counter(t
     assert 0 < np.abs(start.parameters["W"][control, c]).max() < 0.02  # the reading: near 0
     run.evolve(SerialPool())
     assert len(run.history) == 1
+
+
+def test_the_latch_probe_finds_that_multiscale_forgets_its_set_after_a_left_turn():
+    probe = _probe("latch")
+    assert [probe.switches(g) for g in ("LLL", "RLL", "LRL", "RLR")] == [0, 1, 2, 2]
+    # multiscale seed 1's best, committed: its two sets that turn left first reach one state,
+    # and every set that has turned left turns left ever after (BEYOND.md, "Why four")
+    row, rows = probe.probe(ROOT / "results" / "beyond" / "multiscale" / "seed1" /
+                            "best_gen50.json")
+    after = {g["after"]: g for g in row["groups"]}
+    assert after["L"]["sets"] == 2 and after["L"]["spread"] < probe.SAME
+    assert after["L"]["futures"] == ["LL"] and "L" in row["forgotten_after"]
+    assert after["R"]["spread"] > 0.3 and len(after["R"]["futures"]) > 1  # the count, kept
+    assert row["two_switch_goals"] == 0 and len(rows) == 12
+    stable = probe.stable_goals()
+    assert stable["multiscale-seed1"] == ["LLL", "RLL", "RRL", "RRR"]

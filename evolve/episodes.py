@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from khepera_mj.controller import Controller, dumps_controller, set_target
-from khepera_mj.maze import MazeParams
+from khepera_mj.maze import MazeParams, enlarged
 from replay.episode import Recording, TrialSpec, run_trial, trial_scene
 from replay.log import write_log
 from evolve.config import Config, dumps_config
-from evolve.evaluate import SINGLE
+from evolve.evaluate import SINGLE, Evaluator
 
 
 def default_seed(seed: int) -> list[int]:
@@ -44,6 +44,24 @@ def trial_spec(cfg: Config, controller: Controller, task, *, epoch: int = 0,
                      steps=steps or task.steps, seed=list(seed or default_seed(0)),
                      sim=cfg.sim.sim_config().to_dict(), heading_deg=float(heading_deg),
                      select=select, initial=initial, clamp=clamp, label=label)
+
+
+def set_trials(cfg: Config, controller: Controller, *, mazes=("maze",), seeds=(0,),
+               sets=None):
+    """Each task set's trials, as ``khepera render --task-set K [--enlarged] --seed S`` runs
+    them: ``(set, maze, seed, recording)`` for each set (default all the controller's), each of
+    ``mazes`` ("maze", the run's own; "doubled", every corridor twice as long, in twice the
+    steps) and each trial seed, in that order."""
+    task = Evaluator(cfg).task
+    own = cfg.maze.params()
+    where = {"maze": (None, None), "doubled": (enlarged(own), 2 * task.steps)}
+    for k in range(len(controller.parameters["gamma_task0_sets"])) if sets is None else sets:
+        for name in mazes:
+            maze, steps = where[name]
+            for s in seeds:
+                spec = trial_spec(cfg, controller, task, epoch=k, maze=maze, steps=steps,
+                                  seed=default_seed(s))
+                yield k, name, s, run_trial(controller, spec)
 
 
 class _Scoring:

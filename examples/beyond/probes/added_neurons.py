@@ -20,13 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from evolve.episodes import default_seed, trial_spec
-from evolve.evaluate import Evaluator
+from evolve.episodes import set_trials
 from evolve.run import load_run
 from khepera_mj.controller import Controller
 from khepera_mj.files import atomic_write_text
-from khepera_mj.maze import enlarged
-from replay.episode import run_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 SEEDS = (0, 1, 2)
@@ -40,34 +37,27 @@ def cut(src: Controller, block: tuple[slice, slice]) -> Controller:
 
 
 def probe(src: Controller, own, seeds=SEEDS, sets=None) -> dict:
-    task = Evaluator(own).task
     group = own.network.add_groups[0][0]
     groups = src.architecture.groups
     block = (groups["control"], groups[group])
     without = cut(src, block)
     w = np.asarray(src.parameters["W"], float)[block]
-    rows, same, total = [], 0, 0
-    for k in sets if sets is not None else range(len(src.parameters["gamma_task0_sets"])):
-        for name, maze, steps in (("maze", None, None),
-                                  ("doubled", enlarged(own.maze.params()), 2 * task.steps)):
-            row = {"set": k, "maze": name, "goals": [], "goals_cut": []}
-            for s in seeds:
-                spec = trial_spec(own, src, task, epoch=k, maze=maze, steps=steps,
-                                  seed=default_seed(s))
-                rec = run_trial(src, spec)
-                row["goals"].append(rec.result.get("goal"))
-                row["goals_cut"].append(run_trial(without, spec).result.get("goal"))
-                if s == seeds[0]:
-                    act = rec.activity[:, block[1]]
-                    drive = act @ w.T
-                    row |= {"max": act.max(0).round(3).tolist(),
-                            "mean": act.mean(0).round(3).tolist(),
-                            "drive_swing": np.ptp(drive, axis=0).round(3).tolist()}
-            same += sum(x == y for x, y in zip(row["goals"], row["goals_cut"]))
-            total += len(seeds)
-            rows.append(row)
+    rows = []
+    trials = {"mazes": ("maze", "doubled"), "seeds": seeds, "sets": sets}
+    for (k, name, s, rec), (*_, rec_cut) in zip(set_trials(own, src, **trials),
+                                                set_trials(own, without, **trials)):
+        if s == seeds[0]:
+            act = rec.activity[:, block[1]]
+            drive = act @ w.T
+            rows.append({"set": k, "maze": name, "goals": [], "goals_cut": [],
+                         "max": act.max(0).round(3).tolist(),
+                         "mean": act.mean(0).round(3).tolist(),
+                         "drive_swing": np.ptp(drive, axis=0).round(3).tolist()})
+        rows[-1]["goals"].append(rec.result.get("goal"))
+        rows[-1]["goals_cut"].append(rec_cut.result.get("goal"))
+    same = sum(x == y for r in rows for x, y in zip(r["goals"], r["goals_cut"]))
     return {"group": group, "weights_to_control": w.round(3).tolist(), "trial_seeds": list(seeds),
-            "same_goal_cut": same, "trials": total, "sets": rows}
+            "same_goal_cut": same, "trials": sum(len(r["goals"]) for r in rows), "sets": rows}
 
 
 def main() -> None:

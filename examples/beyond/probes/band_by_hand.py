@@ -27,14 +27,11 @@ import numpy as np
 
 from evolve.analysis import _sweep, cell_labels, sequence_grid
 from evolve.config import load_config
-from evolve.episodes import trial_spec
-from evolve.evaluate import Evaluator
+from evolve.episodes import set_trials
 from evolve.pool import SerialPool
 from evolve.run import load_run
 from khepera_mj.controller import Controller
 from khepera_mj.files import atomic_write_text
-from khepera_mj.maze import enlarged
-from replay.episode import run_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 RUN = ROOT / "results" / "beyond" / "multiscale" / "seed1" / "best_gen50.json"
@@ -85,17 +82,12 @@ def count_at_junctions(src: Controller, own, before: int = 40) -> list[dict]:
     """The count, c1, ``before`` steps ahead of each junction, for each of the run's sets in
     the maze and in the doubled maze (one trial each, as ``khepera render --task-set K
     [--enlarged]``): how far the count drifts with the corridors' length."""
-    task, rows = Evaluator(own).task, []
-    for k in range(len(src.parameters["gamma_task0_sets"])):
-        row = {"set": k}
-        for name, maze, steps in (("maze", None, None),
-                                  ("doubled", enlarged(own.maze.params()), 2 * task.steps)):
-            rec = run_trial(src, trial_spec(own, src, task, epoch=k, maze=maze, steps=steps))
-            at = [step for step, kind, _ in rec.events if kind == "junction"]
-            row[name] = {"goal": rec.result.get("goal"), "c1": [
-                round(float(rec.activity[max(j - before, 0), C1]), 3) for j in at]}
-        rows.append(row)
-    return rows
+    rows = {}
+    for k, name, _, rec in set_trials(own, src, mazes=("maze", "doubled")):
+        at = [step for step, kind, _ in rec.events if kind == "junction"]
+        rows.setdefault(k, {"set": k})[name] = {"goal": rec.result.get("goal"), "c1": [
+            round(float(rec.activity[max(j - before, 0), C1]), 3) for j in at]}
+    return list(rows.values())
 
 
 def goals(labels, reached) -> set[str]:

@@ -29,13 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from evolve.config import load_config
-from evolve.episodes import default_seed, trial_spec
+from evolve.episodes import set_trials
 from evolve.evaluate import Evaluator
 from evolve.run import load_run
 from khepera_mj.controller import Controller, save_controller
 from khepera_mj.files import atomic_write_text
-from khepera_mj.maze import enlarged
-from replay.episode import run_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 RUN = ROOT / "results" / "beyond" / "multiscale" / "seed1" / "best_gen50.json"
@@ -46,17 +44,10 @@ N_PAR = 24  # tau 2, theta 2, W 2 x 2, V 2 x 8
 
 def trials(src: Controller, own, seeds=(0, 1)) -> list[dict]:
     """Each set's trials in the maze and the doubled maze: IR, junction steps, goal."""
-    task, out = Evaluator(own).task, []
-    for k in range(len(src.parameters["gamma_task0_sets"])):
-        for name, maze, steps in (("maze", None, None),
-                                  ("doubled", enlarged(own.maze.params()), 2 * task.steps)):
-            for s in seeds:
-                rec = run_trial(src, trial_spec(own, src, task, epoch=k, maze=maze, steps=steps,
-                                                seed=default_seed(s)))
-                out.append({"set": k, "maze": name, "seed": s, "ir": rec.ir,
-                            "junctions": [t for t, kind, _ in rec.events if kind == "junction"],
-                            "goal": rec.result.get("goal"), "rec": rec})
-    return out
+    return [{"set": k, "maze": name, "seed": s, "ir": rec.ir,
+             "junctions": [t for t, kind, _ in rec.events if kind == "junction"],
+             "goal": rec.result.get("goal"), "rec": rec}
+            for k, name, s, rec in set_trials(own, src, mazes=("maze", "doubled"), seeds=seeds)]
 
 
 def decode(x: np.ndarray):

@@ -26,11 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from evolve.episodes import trial_spec
-from evolve.evaluate import Evaluator
+from evolve.episodes import set_trials
 from evolve.run import load_run
 from khepera_mj.files import atomic_write_text
-from replay.episode import run_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 AHEAD = 40  # steps before a junction the state is read (the other probes')
@@ -65,11 +63,10 @@ def default_runs() -> list[Path]:
 def trips(src, own) -> list[dict]:
     """Each set's trial in the maze: its goal (a string of turns, one a junction it passed)
     and the control and higher levels' state ahead of each junction."""
-    task, groups = Evaluator(own).task, src.architecture.groups
+    groups = src.architecture.groups
     upper = np.r_[groups["control"], groups["task"], groups["higher_hidden"]]
     out = []
-    for k in range(len(src.parameters["gamma_task0_sets"])):
-        rec = run_trial(src, trial_spec(own, src, task, epoch=k))
+    for k, _, _, rec in set_trials(own, src):
         at = [t for t, kind, _ in rec.events if kind == "junction"]
         turns = rec.result.get("goal") or ""
         out.append({"set": k, "turns": turns, "junctions": at, "activity": rec.activity[:, upper],

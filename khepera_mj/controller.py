@@ -476,6 +476,21 @@ class Controller:
         """The named parameter sets it carries (``control_bias_sets``, ``gamma_task0_sets``...)."""
         return {k: v for k, v in self.parameters.items() if set_target(k)}
 
+    def widened(self, architecture: Architecture) -> Controller:
+        """The same network in ``architecture``, whose first neurons are this one's (added
+        groups after them): the added neurons have tau 1, bias 0 and no weights in or out, so
+        the network runs as before until they are set."""
+        p = {k: np.asarray(v, float) for k, v in self.parameters.items()}
+        n, m = architecture.n, len(p["tau"])
+        if n < m or p["V"].shape[1] != architecture.n_inputs:
+            raise ValueError(f"cannot widen a {m}-neuron controller with {p['V'].shape[1]} "
+                             f"inputs to {n} neurons with {architecture.n_inputs}")
+        full = {"tau": np.ones(n), "theta": np.zeros(n), "W": np.zeros((n, n)),
+                "V": np.zeros((n, p["V"].shape[1]))}
+        full["tau"][:m], full["theta"][:m], full["W"][:m, :m], full["V"][:m] = \
+            p["tau"], p["theta"], p["W"], p["V"]
+        return dataclasses.replace(self, architecture=architecture, parameters={**p, **full})
+
 
 def _err(where: str, msg: str) -> ControllerFileError:
     return ControllerFileError(f"{where}: {msg}".replace("\n", " "))

@@ -96,6 +96,25 @@ def test_bias_sets_and_task_sets_select_per_robot():
     assert np.array_equal(bc.gamma[:, ARCH.groups["task"]], grid)
 
 
+def test_a_widened_controller_runs_as_before_until_its_added_neurons_are_set():
+    c = exp2_controller()
+    wide = Architecture.from_preset("hierarchical", add_groups=[("extra", 2, "extra")],
+                                    connections=list(ARCH.connections) + [("control", "extra")])
+    w = c.widened(wide)
+    assert w.architecture == wide and w.provenance == c.provenance
+    assert w.parameters["W"].shape == (14, 14) and not w.parameters["W"][12:].any()
+    assert not w.parameters["W"][:, 12:].any() and (w.parameters["tau"][12:] == 1).all()
+    ir = np.random.default_rng(4).random((30, 2, 8))
+    select = {"select": {"gamma_task0_sets": [1, 6]}}
+    ours, theirs = run(w, ir, **select), run(c, ir, **select)
+    np.testing.assert_allclose(ours[0][..., :12], theirs[0], rtol=0, atol=1e-12)  # sums of 14
+    np.testing.assert_array_equal(ours[1], theirs[1])
+    w.parameters["W"][6, 12] = 5.0  # an added neuron's weight to control neuron 0, set
+    assert (run(w, ir, **select)[0][1:, :, 6] > theirs[0][1:, :, 6]).all()
+    with pytest.raises(ValueError, match="cannot widen"):
+        w.widened(ARCH)
+
+
 def test_clamped_control_neurons_on_a_loaded_controller(tmp_path):
     save_controller(tmp_path / "c.json", exp2_controller())
     c = load_controller(tmp_path / "c.json")

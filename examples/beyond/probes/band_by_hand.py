@@ -54,11 +54,8 @@ SETTINGS = [("control", 0, 0.3, 0, 0)] + [
 
 def with_band(src: Controller, arch, route: str, k: float, t1: float, w0: float,
               w1: float) -> Controller:
-    p = {key: np.asarray(v, float) for key, v in src.parameters.items()}
-    n, m = arch.n, len(p["tau"])
-    tau, theta = np.ones(n), np.zeros(n)
-    W, V = np.zeros((n, n)), np.zeros((n, p["V"].shape[1]))
-    tau[:m], theta[:m], W[:m, :m], V[:m] = p["tau"], p["theta"], p["W"], p["V"]
+    c = src.widened(arch)
+    W, V, theta = (c.parameters[key] for key in ("W", "V", "theta"))
     W[B0, C1], theta[B0] = -k, k * t1  # b = sigmoid(k (t1 - c1))
     if route == "lower":
         W[LOWER, B0] = w0 * W[LOWER, C0]
@@ -66,8 +63,7 @@ def with_band(src: Controller, arch, route: str, k: float, t1: float, w0: float,
         W[C0, B0], W[C1, B0] = w0, w1
     if route == "junction":  # and on only where the right side sensor sees no wall (< 0.15)
         V[B0, SIDE], theta[B0] = -GATE, k * t1 + GATE * 0.15
-    return Controller(arch, src.experiment, {**p, "tau": tau, "theta": theta, "W": W, "V": V},
-                      frozen=src.frozen, control_dt=src.control_dt)
+    return c
 
 
 def band_config(own):

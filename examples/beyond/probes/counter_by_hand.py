@@ -121,16 +121,9 @@ def with_counter(src: Controller, own, lower: Controller, x: np.ndarray):
                                "connections": net.connections})
     arch = cfg.network.architecture()
     tau, theta, W, V = (a[0] for a in decode(x[None]))
-    p = {k: np.asarray(v, float) for k, v in src.parameters.items()}
-    n, m = arch.n, len(p["tau"])
-    full = {"tau": np.ones(n), "theta": np.zeros(n), "W": np.zeros((n, n)),
-            "V": np.zeros((n, p["V"].shape[1]))}
-    full["tau"][:m], full["theta"][:m], full["W"][:m, :m], full["V"][:m] = \
-        p["tau"], p["theta"], p["W"], p["V"]
-    c = arch.groups["counter"]
+    start = src.widened(arch)
+    full, c = start.parameters, arch.groups["counter"]
     full["tau"][c], full["theta"][c], full["W"][c, c], full["V"][c] = tau, theta, W, V
-    start = Controller(arch, src.experiment, {**p, **full}, frozen=src.frozen,
-                       control_dt=src.control_dt)
     layout = Evaluator(cfg, lower).layout
     quantised = layout.decode(layout.encode(start.parameters))
     return cfg, Controller(arch, src.experiment, quantised, frozen=src.frozen,

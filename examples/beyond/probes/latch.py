@@ -75,10 +75,10 @@ def trips(src, own) -> list[dict]:
 
 
 def groups_after_turns(rows: list[dict]) -> list[dict]:
-    """For each history of turns (one or two junctions), the sets that took it and reached the
-    next junction: their turns still to come and their state's spread there."""
+    """For each history of turns (up to the last junction but one), the sets that took it and
+    reached the next junction: their turns still to come and their state's spread there."""
     out = []
-    for j in (1, 2):
+    for j in range(1, max(len(r["turns"]) for r in rows)):
         for hist in sorted({r["turns"][:j] for r in rows if len(r["turns"]) > j}):
             grp = [r for r in rows if r["turns"][:j] == hist and len(r["state"]) > j]
             spread = max((float(np.abs(a["state"][j] - b["state"][j]).max())

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from khepera_mj.controller import Controller, load_controller
+from khepera_mj.controller import Controller, load_controller, set_target
 from khepera_mj.files import atomic_write_text
 from khepera_mj.maze import enlarged
 from replay.log import read_log
@@ -121,17 +121,21 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
 
 def sequence_grid(pool, cfg: Config, controller: Controller, lower, values0, values1,
                   seed: int = 0, progress: str | None = None, scale: float = 1.0,
-                  trials: int = 1) -> tuple[np.ndarray, np.ndarray]:
+                  trials: int = 1, epoch: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Figure 5's sweep: (labels, goal reached) over a grid of gamma_task(0), each
     (len(values0), len(values1), trials), each trial its own noise; cell [i, j] is
     gamma_task0(0) = values0[i], gamma_task1(0) = values1[j], its label a goal's sequence, else
     "C" after a wall contact, else the turns taken ("-" for none). With ``scale``, in the run's
     maze with every corridor length times ``scale`` and trials as many times longer (as
-    :func:`retention`'s)."""
+    :func:`retention`'s). The controller's other parameter sets (a held bias) take row
+    ``epoch``."""
     g0, g1 = np.meshgrid(np.asarray(values0, float), np.asarray(values1, float), indexing="ij")
     gamma = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
     maze, steps = (None, None) if scale == 1.0 else _scaled(cfg, scale)
-    res = _sweep(pool, cfg, controller, lower, len(gamma), {"initial": {"task": gamma}}, seed,
+    select = {name: np.full(len(gamma), epoch) for name in controller.sets
+              if set_target(name)[0] == "theta"}
+    res = _sweep(pool, cfg, controller, lower, len(gamma),
+                 {"initial": {"task": gamma}} | ({"select": select} if select else {}), seed,
                  cfg.eval.batch_size, progress, maze=maze and maze.to_dict(), steps=steps)
     shape = (*g0.shape, trials)
     reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(shape)

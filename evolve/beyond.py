@@ -50,8 +50,8 @@ from evolve.run import RunError
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
 VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "multiscale-band",
-            "multiscale-counter", "multiscale-unlatched", "multiscale-tiebreak",
-            "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
+            "multiscale-counter", "multiscale-unlatched", "multiscale-held",
+            "multiscale-tiebreak", "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
             "bottom-up-lower")  # nearest the target first
 SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
 # seeded variants that start from a variant's runs (the others from the study's experiment 2)

@@ -236,6 +236,10 @@ class GoalSettings(FitnessSection):
         description="a fraction in [0, 1]: with several scales, the share of the reward a set "
                     "earns for each trial reaching a goal that no set reaches at every scale "
                     "(0: nothing); below 1 / (trials x goals) it only breaks ties")
+    held_biases: list[str] = Field(
+        default=[],
+        description="neuron groups whose biases each task set also carries, held the whole "
+                    "trial (\"task\": task_bias_sets beside gamma_task0_sets)")
 
 
 class GoalOutcome:
@@ -277,6 +281,7 @@ class EightGoalTask(TreeMazeTask):
         self.stable_fraction = cfg.post_eval.stable_fraction
         self.scales = list(f.scales)
         self.partial_credit = f.partial_credit
+        self.sets = ["gamma_task0_sets"] + [f"{g}_bias_sets" for g in f.held_biases]
         if len(self.scales) > 1:  # the run's maze with its lengths scaled, trials as long
             self.mazes = [(enlarged(layout.params, s) if s != 1.0 else layout.params,
                            int(round(self.steps * s))) for s in self.scales]
@@ -292,12 +297,17 @@ class EightGoalTask(TreeMazeTask):
         if cfg.fitness.partial_credit and len(cfg.fitness.scales) < 2:
             raise ValueError("fitness.partial_credit pays goals reached at some scales only; "
                              "give fitness.scales two or more, or leave partial_credit out")
+        arch = cfg.network.architecture()
+        for g in cfg.fitness.held_biases:
+            if arch.size(g) < 1:
+                raise ValueError(f"fitness.held_biases names {g!r}, which the network lacks; "
+                                 f"give groups it has ({', '.join(arch.groups)})")
 
     def parameter_sets(self) -> dict[str, int]:
-        return {"gamma_task0_sets": self.n_epochs}
+        return {name: self.n_epochs for name in self.sets}
 
     def controller_args(self, epochs: np.ndarray) -> dict:
-        return {"select": {"gamma_task0_sets": epochs}}
+        return {"select": {name: epochs for name in self.sets}}
 
     def epoch_label(self, epoch: int) -> str:
         return f"task set {int(epoch)}"

@@ -316,3 +316,28 @@ def test_the_latch_probe_finds_that_multiscale_forgets_its_set_after_a_left_turn
     assert row["two_switch_goals"] == 0 and len(rows) == 12
     stable = probe.stable_goals()
     assert stable["multiscale-seed1"] == ["LLL", "RLL", "RRL", "RRR"]
+
+
+def test_multiscale_held_gives_each_task_set_a_bias_of_its_own_held_the_whole_trial():
+    from evolve.analysis import sequence_grid
+    from evolve.config import ConfigError
+    from evolve.episodes import set_trials
+    from khepera_mj.controller import Controller
+    cfg = tiny(ROOT / "examples" / "beyond" / "multiscale-held.toml")
+    ev = Evaluator(cfg, LOWER)
+    assert ev.task.parameter_sets() == {"gamma_task0_sets": 2, "task_bias_sets": 2}
+    assert ev.task.controller_args(np.array([1, 0]))["select"]["task_bias_sets"].tolist() == \
+        [1, 0]
+    p = ev.layout.decode(np.random.default_rng(2).integers(0, 2, ev.layout.n_bits, np.uint8))
+    p["gamma_task0_sets"] = np.zeros((2, 2))  # the same start; each set its own bias
+    p["task_bias_sets"] = np.array([[-5.0, -5.0], [5.0, 5.0]])
+    c = Controller(cfg.network.architecture(), "eight-goal", p)
+    task = c.architecture.groups["task"]
+    (*_, low), (*_, high) = set_trials(cfg, c)
+    assert (high.activity[:, task] > low.activity[:, task]).all()  # every step of the trial
+    values = np.array([0.0])
+    with SerialPool() as pool:  # a map over gamma_task(0) holds set 0's bias, or set 1's
+        grids = [sequence_grid(pool, cfg, c, LOWER, values, values, epoch=k)[0] for k in (0, 1)]
+    assert [g.shape for g in grids] == [(1, 1, 1)] * 2
+    with pytest.raises(ConfigError, match="held_biases names 'nope'"):
+        Evaluator(cfg.replace(fitness={"held_biases": ["nope"]}))

@@ -171,7 +171,8 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                                          "bottom-up-ir", "multiscale", "multiscale-lowpass",
                                          "multiscale-tiebreak", "multiscale-from-baseline",
                                          "multiscale-credit", "multiscale-band",
-                                         "multiscale-counter", "multiscale-unlatched"}
+                                         "multiscale-counter", "multiscale-unlatched",
+                                         "multiscale-held"}
     # multiscale-band's and -counter's runs start from multiscale's (STARTS), the others'
     # from the study's
     for v in ("multiscale-band", "multiscale-counter"):

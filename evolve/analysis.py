@@ -19,6 +19,7 @@ eight-goal maze, reached no goal), else the turn sequence ("L", "RLR"; "-" for n
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 from pathlib import Path
@@ -119,23 +120,54 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
             "lines_with_switch": len(points), "lines": int(lab.shape[1])}
 
 
+GAMMA_PLANE = "gamma_task0_sets"  # Figure 5's plane: the task neurons' initial states
+
+
+def check_plane(controller: Controller, plane: str) -> None:
+    """A map's plane is one of the controller's parameter sets with two columns."""
+    sets = {k: v for k, v in controller.sets.items() if np.shape(v)[-1] == 2}
+    if plane not in sets:
+        raise ValueError(f"--plane {plane}: this controller carries no two-column parameter "
+                         f"set of that name; choose one of {', '.join(sets) or 'none'}")
+
+
+def plane_span(cfg: Config, plane: str) -> tuple[float, float]:
+    """A map's default range: Figure 5's [-10, 10] over gamma_task(0); over another set, the
+    range its genome block decodes to."""
+    if plane == GAMMA_PLANE:
+        return -10.0, 10.0
+    ranges = cfg.genome.ranges()
+    kind = "bias" if set_target(plane)[0] == "theta" else "gamma_task0"
+    return tuple(float(v) for v in ranges.get(plane, ranges[kind])[:2])
+
+
 def sequence_grid(pool, cfg: Config, controller: Controller, lower, values0, values1,
                   seed: int = 0, progress: str | None = None, scale: float = 1.0,
-                  trials: int = 1, epoch: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                  trials: int = 1, epoch: int = 0,
+                  plane: str = GAMMA_PLANE) -> tuple[np.ndarray, np.ndarray]:
     """Figure 5's sweep: (labels, goal reached) over a grid of gamma_task(0), each
     (len(values0), len(values1), trials), each trial its own noise; cell [i, j] is
     gamma_task0(0) = values0[i], gamma_task1(0) = values1[j], its label a goal's sequence, else
     "C" after a wall contact, else the turns taken ("-" for none). With ``scale``, in the run's
     maze with every corridor length times ``scale`` and trials as many times longer (as
     :func:`retention`'s). The controller's other parameter sets (a held bias) take row
-    ``epoch``."""
+    ``epoch``. With ``plane`` another of its two-column sets (``task_bias_sets``, a held bias
+    on the task neurons), cell [i, j] gives that set the row (values0[i], values1[j]) and
+    every other set, gamma_task(0)'s too, row ``epoch``."""
     g0, g1 = np.meshgrid(np.asarray(values0, float), np.asarray(values1, float), indexing="ij")
-    gamma = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
+    grid = np.repeat(np.stack([g0.ravel(), g1.ravel()], axis=1), trials, axis=0)
     maze, steps = (None, None) if scale == 1.0 else _scaled(cfg, scale)
-    select = {name: np.full(len(gamma), epoch) for name in controller.sets
-              if set_target(name)[0] == "theta"}
-    res = _sweep(pool, cfg, controller, lower, len(gamma),
-                 {"initial": {"task": gamma}} | ({"select": select} if select else {}), seed,
+    check_plane(controller, plane)
+    if plane == GAMMA_PLANE:
+        select = {name: np.full(len(grid), epoch) for name in controller.sets
+                  if set_target(name)[0] == "theta"}
+        args = {"initial": {"task": grid}} | ({"select": select} if select else {})
+    else:  # the plane's set holds the grid's rows, one a trial
+        controller = dataclasses.replace(controller,
+                                         parameters={**controller.parameters, plane: grid})
+        args = {"select": {name: np.arange(len(grid)) if name == plane
+                           else np.full(len(grid), epoch) for name in controller.sets}}
+    res = _sweep(pool, cfg, controller, lower, len(grid), args, seed,
                  cfg.eval.batch_size, progress, maze=maze and maze.to_dict(), steps=steps)
     shape = (*g0.shape, trials)
     reached = (np.where(res["goal_index"] >= 0, res["turns"], "") != "").reshape(shape)
@@ -156,10 +188,12 @@ def _cell_modes(labels: np.ndarray, reached: np.ndarray) -> tuple[np.ndarray, np
     return modes, share
 
 
-def _evolved_sets(controller: Controller) -> list[dict]:
-    """The controller's own evolved sets, [gamma_task0(0), gamma_task1(0)] each."""
-    evolved = np.asarray(controller.parameters.get("gamma_task0_sets", np.zeros((0, 2))))
-    return [{"set": k, "gamma_task0": [float(v) for v in row]}
+def _evolved_sets(controller: Controller, plane: str = GAMMA_PLANE) -> list[dict]:
+    """The controller's own evolved sets, each its row of the map's plane: [gamma_task0(0),
+    gamma_task1(0)] ("gamma_task0"), or of another plane's set ("point")."""
+    evolved = np.asarray(controller.parameters.get(plane, np.zeros((0, 2))))
+    key = "gamma_task0" if plane == GAMMA_PLANE else "point"
+    return [{"set": k, key: [float(v) for v in row]}
             for k, row in enumerate(evolved.reshape(len(evolved), -1))]
 
 
@@ -170,16 +204,19 @@ def label_counts(labels: np.ndarray) -> dict:
 
 def task_phase(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
                span: tuple[float, float] = (-10.0, 10.0), seed: int = 0,
-               shuffles: int = 200, progress: str | None = None) -> dict:
-    """Figure 5. Cell [i, j]: gamma_task0(0) = values[i], gamma_task1(0) = values[j]."""
+               shuffles: int = 200, progress: str | None = None,
+               plane: str = GAMMA_PLANE, epoch: int = 0) -> dict:
+    """Figure 5. Cell [i, j]: gamma_task0(0) = values[i], gamma_task1(0) = values[j] (or the
+    row of ``plane``'s set, the other sets at row ``epoch``: :func:`sequence_grid`)."""
     values = np.linspace(span[0], span[1], grid)
     labels, reached = sequence_grid(pool, cfg, controller, lower, values, values, seed,
-                                    progress)
+                                    progress, plane=plane, epoch=epoch)
     labels, reached = labels[..., 0], reached[..., 0]
     return {"values": values.tolist(), "labels": labels.tolist(), "goal_reached":
             reached.tolist(), "order": topological_order(labels, np.random.default_rng(seed),
                                                           shuffles),
-            "counts": label_counts(labels), "evolved_sets": _evolved_sets(controller)}
+            "counts": label_counts(labels), "plane": plane, "task_set": epoch,
+            "evolved_sets": _evolved_sets(controller, plane)}
 
 
 EXPERIMENT3_SCALE = 2.0  # the corridor scale of experiment 3's enlarged maze
@@ -188,9 +225,11 @@ EXPERIMENT3_SCALE = 2.0  # the corridor scale of experiment 3's enlarged maze
 def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
               span: tuple[float, float] = (-10.0, 10.0), seed: int = 0,
               scale: float = EXPERIMENT3_SCALE,
-              trials: int = 1, progress: str | None = None) -> dict:
+              trials: int = 1, progress: str | None = None, plane: str = GAMMA_PLANE,
+              epoch: int = 0) -> dict:
     """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
-    over gamma_task(0) a set takes the same sequence in both mazes. Retention measures the
+    over gamma_task(0) (or ``plane``: :func:`sequence_grid`) a set takes the same sequence in
+    both mazes. Retention measures the
     evolved sets; this is what selection at both scales has to choose from: the sequences
     some initial state keeps (``counts_same``), and how much of the map keeps its sequence
     (``fraction_same``). With ``trials`` a cell, its label in each maze is its most frequent
@@ -202,7 +241,8 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     values, maps = np.linspace(span[0], span[1], grid), []
     for f in (1.0, scale):
         labels, reached = sequence_grid(pool, cfg, controller, lower, values, values, seed,
-                                        progress and f"{progress} x{f:g}", f, trials)
+                                        progress and f"{progress} x{f:g}", f, trials,
+                                        epoch, plane)
         maps.append(_cell_modes(labels, reached))
     (own, share), (big, share_big) = maps
     same = (own == big) & (share >= rule) & (share_big >= rule)
@@ -214,7 +254,8 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
             "same": same.tolist(), "cells_same": int(same.sum()),
             "fraction_same": float(same.mean()),
             "counts": label_counts(own), "counts_scaled": label_counts(big),
-            "counts_same": label_counts(own[same]), "evolved_sets": _evolved_sets(controller)}
+            "counts_same": label_counts(own[same]), "plane": plane, "task_set": epoch,
+            "evolved_sets": _evolved_sets(controller, plane)}
 
 
 def topological_order(labels: np.ndarray, rng: np.random.Generator, shuffles: int = 200) -> dict:
@@ -446,12 +487,13 @@ def refuse_existing(paths: list[Path], force: bool) -> None:
 
 
 def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
-            span: tuple[float, float] = (-10.0, 10.0), trials: int | None = None, seed: int = 0,
+            span: tuple[float, float] | None = None, trials: int | None = None, seed: int = 0,
             out: str | Path | None = None, json_path: str | Path | None = None,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False,
-            motor_noise: bool | None = None,
-            scale: float | None = None) -> tuple[dict, str, list[Path]]:
+            motor_noise: bool | None = None, scale: float | None = None,
+            plane: str | None = None, task_set: int | None = None
+            ) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``.
@@ -460,7 +502,12 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     (result, a one-line summary, the files written: :func:`output_paths`). Files that exist
     are refused before the sweep, unless ``force``. ``trials``: per set and maze (retention,
     default 5), per set (stability, default 100) or per cell and maze (scale-map, default 1).
-    ``scale``: scale-map's corridor scale (default experiment 3's, 2)."""
+    ``scale``: scale-map's corridor scale (default experiment 3's, 2). ``plane`` (task-phase
+    and scale-map): the parameter set the map sweeps (default gamma_task0_sets, Figure 5's),
+    its files named ``-PLANE`` (``-task-bias`` for task_bias_sets); ``span`` defaults to
+    [-10, 10] over gamma_task(0), Figure 5's, and to the genome's range over another set.
+    ``task_set`` (the same maps): the row the controller's other sets take (default 0), its
+    files named ``-setK``."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
@@ -472,6 +519,23 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                        f"carries {', '.join(controller.sets) or 'no parameter sets'}")
     tag = "" if generation is None else \
         f"-gen{generation}-ind{controller.provenance['individual']}"
+    maps = name in ("task-phase", "scale-map")
+    if (plane is not None or task_set is not None) and not maps:
+        raise ValueError(f"plane and task_set are for task-phase and scale-map, not {name}")
+    plane, task_set = plane or GAMMA_PLANE, task_set or 0
+    if maps:
+        try:
+            check_plane(controller, plane)
+        except ValueError as e:
+            raise RunError(f"{run_dir}: {e}") from None
+        n_sets = min(len(v) for v in controller.sets.values())
+        if not 0 <= task_set < n_sets:
+            raise RunError(f"{run_dir}: --task-set {task_set}: this controller carries sets "
+                           f"0-{n_sets - 1}")
+        if plane != GAMMA_PLANE:
+            tag += "-" + plane.removesuffix("_sets").replace("_", "-")
+        tag += f"-set{task_set}" if task_set else ""
+        span = span or plane_span(cfg, plane)
     evolved_noise = cfg.sim.motor_noise
     if motor_noise is not None:
         if name != "stability":
@@ -491,14 +555,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                    f"{_fmt(t0)}; on control neuron 1: {_fmt(t1)}")
     elif name == "task-phase":
         result = task_phase(pool, cfg, controller, lower, grid=grid, span=span, seed=seed,
-                            progress=progress)
+                            progress=progress, plane=plane, epoch=task_set)
         plots.plot_task_phase(result, figure)
         summary = "; ".join(f"{k.replace('_', ' ')} {v['observed']:.3f} (shuffled "
                             f"{v['shuffled_mean']:.3f} ± {v['shuffled_std']:.3f})"
                             for k, v in result["order"].items())
     elif name == "scale-map":
         result = scale_map(pool, cfg, controller, lower, grid=grid, span=span, seed=seed,
-                           scale=scale or EXPERIMENT3_SCALE, trials=trials,
+                           scale=scale or EXPERIMENT3_SCALE, trials=trials, plane=plane,
+                           epoch=task_set,
                            progress=progress)
         result["controller"] = controller.provenance  # the figure's title names it
         plots.plot_scale_map(result, figure)

@@ -41,8 +41,12 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
+from khepera_mj.controller import load_controller
 from khepera_mj.files import atomic_write_text
 from evolve import boundary
+from evolve.analysis import GAMMA_PLANE
 from evolve.config import dumps_config, load_config
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
@@ -149,11 +153,16 @@ class Study:
     def retention(self, name: str, run: Path, s: int, generations: int) -> dict | None:
         """The retention analysis of a run's controller kept at a mark, and beside it (in
         diagnosis/NAME-seedS-genG-KIND) the maps that say why: its task-phase map (Figure 5)
-        and its scale map (the same map at corridor scale 2, cell by cell)."""
+        and its scale map (the same map at corridor scale 2, cell by cell). Where its sets
+        also hold a bias (``fitness.held_biases``), which then picks a set's sequence as much
+        as gamma_task(0) does, a scale map over that bias too (KIND scale-map-GROUP-bias)."""
         kept = self.kept(run, generations)
+        stem = self.out / "diagnosis" / f"{name}-seed{s}-gen{generations}"
         for kind in ("task-phase", "scale-map"):
-            self.analyse(kind, kept, self.out / "diagnosis" /
-                         f"{name}-seed{s}-gen{generations}-{kind}", grid=self.grid)
+            self.analyse(kind, kept, Path(f"{stem}-{kind}"), grid=self.grid)
+        for plane in held_planes(kept) if kept else ():
+            self.analyse("scale-map", kept, Path(f"{stem}-scale-map-" + plane.removesuffix(
+                "_sets").replace("_", "-")), grid=self.grid, plane=plane)
         return self.analyse("retention", kept,
                             self.out / "retention" / f"{name}-seed{s}-gen{generations}")
 
@@ -311,6 +320,8 @@ def summarize(st: Study) -> dict:
         summary["retention"] = retention
     if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
+    if maps := _by_mark(st, "diagnosis", "-scale-map-task-bias", _map_row):
+        summary["scale_maps_task_bias"] = maps  # over the held bias (multiscale-held)
     dims = {}
     for depth in (3, 4):
         rows = {}
@@ -338,6 +349,19 @@ def summarize(st: Study) -> dict:
     return summary
 
 
+def _map_line(r: dict) -> str:
+    return (f"sequences in the map {fmt_range(r['sequences'])}; cells kept at scale 2 "
+            f"{fmt_range(r['cells_kept'], '.0%')}, in {fmt_range(r['sequences_kept'])} "
+            f"sequences")
+
+
+def held_planes(controller: Path) -> list[str]:
+    """The two-column parameter sets of a kept controller besides gamma_task(0): the biases
+    its sets hold (``fitness.held_biases``), which a map can sweep."""
+    sets = load_controller(controller).sets
+    return [k for k, v in sets.items() if k != GAMMA_PLANE and np.shape(v)[-1] == 2]
+
+
 def _seeds(r: dict) -> str:
     n = len(r["seeds"])
     return f"{n} seed" if n == 1 else f"{n} seeds"
@@ -349,10 +373,8 @@ def format_summary(summary: dict) -> str:
         f"stable goals {fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
         f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
         f"{fmt_range(r['kept_x3'], '.0%')}")),
-        ("scale_maps", "scale map", lambda r: (
-            f"sequences in the map {fmt_range(r['sequences'])}; cells kept at scale 2 "
-            f"{fmt_range(r['cells_kept'], '.0%')}, in {fmt_range(r['sequences_kept'])} "
-            f"sequences")))
+        ("scale_maps", "scale map", _map_line),
+        ("scale_maps_task_bias", "scale map over the held bias", _map_line))
     for key, label, line in by_mark:
         for name, by_g in summary.get(key, {}).items():
             for g, r in by_g.items():

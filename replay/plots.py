@@ -380,10 +380,27 @@ def _evolved_points(result: dict) -> list[tuple[int, float, float]]:
     out = []
     for k, s in enumerate(result.get("evolved_sets") or []):
         if isinstance(s, dict):
-            out.append((int(s.get("set", k)), *map(float, s["gamma_task0"])))
+            out.append((int(s.get("set", k)), *map(float, s.get("point", s.get("gamma_task0")))))
         else:
             out.append((k, float(s[0]), float(s[1])))
     return out
+
+
+def _plane_names(result: dict) -> tuple[str, str, str]:
+    """What a map's axes are (y: column 0, x: column 1) and the plane in short: gamma_task(0)
+    for Figure 5's map, else the set's symbol ("θ_task" for task_bias_sets, a held bias)."""
+    plane = result.get("plane", "gamma_task0_sets")
+    group = plane.removesuffix("_bias_sets") if plane.endswith("_bias_sets") else \
+        plane.removeprefix("gamma_").removesuffix("0_sets")
+    if plane.endswith("_bias_sets"):
+        return f"θ_{group}0", f"θ_{group}1", f"θ_{group} (held bias)"
+    return f"γ_{group}0(0)", f"γ_{group}1(0)", f"γ_{group}(0)"
+
+
+def _other_rows(result: dict) -> str:
+    """Where a map holds the controller's other sets, when not at task set 0's row."""
+    k = result.get("task_set", 0)
+    return f", the rest at task set {k}'s row" if k else ""
 
 
 def _mark_evolved(ax, points, fontsize: float = 7, lw: float = 1.0) -> None:
@@ -443,8 +460,13 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
     _mark_evolved(ax, points)
     ax.set_xlim(edges[0], edges[-1])
     ax.set_ylim(edges[0], edges[-1])
-    ax.set_xlabel("initial state of task neuron 1, γ_task1(0)")
-    ax.set_ylabel("initial state of task neuron 0, γ_task0(0)")
+    y_name, x_name, plane = _plane_names(result)
+    if plane == "γ_task(0)":
+        ax.set_xlabel("initial state of task neuron 1, γ_task1(0)")
+        ax.set_ylabel("initial state of task neuron 0, γ_task0(0)")
+    else:
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(y_name)
     # legend: every label drawn, then what the hatching, borders and circles mean
     present = sorted(set(labels.ravel()), key=_label_order)
     names = {"C": "C: collision, no goal", "-": "-: no turn, no goal"}
@@ -458,13 +480,14 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
                               label=f"{_ORDINAL[k]} turn differs"))
     if points:
         handles.append(Line2D([], [], marker="o", ls="", mfc="white", mec="black", ms=10,
-                              label="evolved set k\n(its γ_task(0))"))
+                              label=f"evolved set k\n(its {plane})"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8.5,
               title="cell: turns taken", title_fontsize=9, frameon=False)
     o = result["order"]
     parts = [f"{k.replace('_', ' ')} {v['observed']:.2f} (shuffled {v['shuffled_mean']:.2f})"
              for k, v in o.items()]
-    ax.set_title(f"Fig. 5: turn sequence over γ_task(0), {labels.size} trials\n"
+    ax.set_title(f"Fig. 5: turn sequence over {plane}{_other_rows(result)}, {labels.size} "
+                 "trials\n"
                  "neighbouring cells sharing their " + ", ".join(parts), fontsize=10)
     return save_figure(fig, path)
 
@@ -481,6 +504,7 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
     edges = _cell_edges(values)
     n, f = len(values), result["scale"]
     points = _evolved_points(result)
+    y_name, x_name, plane = _plane_names(result)
     fig, axes = plt.subplots(1, 3, figsize=(16, 5.0), sharey=True)
     panels = (("the run's maze", own), (f"every corridor × {f:g}", big),
               (f"the same in both: {result['cells_same']} of {same.size} cells", kept))
@@ -499,8 +523,8 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
         ax.set_xlim(edges[0], edges[-1])
         ax.set_ylim(edges[0], edges[-1])
         ax.set_title(name, fontsize=10)
-        ax.set_xlabel("γ_task1(0)")
-    axes[0].set_ylabel("γ_task0(0)")
+        ax.set_xlabel(x_name)
+    axes[0].set_ylabel(y_name)
     present = sorted({x for x in np.concatenate([own.ravel(), big.ravel()])}, key=_label_order)
     names = {"C": "C: collision, no goal", "-": "-: no turn, no goal"}
     handles = [Patch(facecolor=sequence_colour(x), edgecolor="0.3",
@@ -517,7 +541,9 @@ def plot_scale_map(result: dict, path: str | Path) -> Path:
                    title="sequence: cells the same\nin both", title_fontsize=9, frameon=False)
     who = result.get("controller") or {}
     run = who.get("run")
-    fig.suptitle(f"Sequence map over γ_task(0) at corridor scales 1 and {f:g}"
+    rows = _other_rows(result)
+    fig.suptitle(f"Sequence map over {plane}{rows}{',' if rows else ''} at corridor scales 1 "
+                 f"and {f:g}"
                  + (f", {run} generation {who['generation'] + 1}" if run else "")
                  + f": {result['fraction_same']:.0%} of the cells keep their sequence"
                  + ("" if n_trials == 1 else f"\n(each cell's most frequent sequence of "

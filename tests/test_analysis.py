@@ -81,6 +81,15 @@ def test_scale_map_compares_the_run_maze_map_with_the_scaled_one(runs, tmp_path)
     assert r.returncode == 2 and "--scale" in r.stderr and "0.1" in r.stderr
     r = khepera("analyze", "task-phase", e, "--scale", 2, check=False)
     assert r.returncode == 2 and "--scale is for scale-map" in r.stderr
+    r = khepera("analyze", "retention", e, "--plane", "task_bias_sets", check=False)
+    assert r.returncode == 2 and "--plane is for task-phase and scale-map" in r.stderr
+    r = khepera("analyze", "scale-map", e, "--plane", "task_bias_sets", check=False)
+    assert r.returncode != 0 and len(r.stderr.splitlines()) == 1
+    assert "no two-column parameter set of that name; choose one of gamma_task0_sets" in r.stderr
+    r = khepera("analyze", "scale-map", e, "--task-set", 99, check=False)
+    assert r.returncode != 0 and "--task-set 99: this controller carries sets 0-" in r.stderr
+    r = khepera("analyze", "stability", e, "--task-set", 1, check=False)
+    assert r.returncode == 2 and "--task-set is for task-phase and scale-map" in r.stderr
 
 
 def test_wrong_run_kind_is_refused(runs):

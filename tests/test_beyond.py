@@ -341,3 +341,22 @@ def test_multiscale_held_gives_each_task_set_a_bias_of_its_own_held_the_whole_tr
     assert [g.shape for g in grids] == [(1, 1, 1)] * 2
     with pytest.raises(ConfigError, match="held_biases names 'nope'"):
         Evaluator(cfg.replace(fitness={"held_biases": ["nope"]}))
+
+
+def test_a_map_over_the_held_bias_moves_a_set_to_the_goal_of_the_bias_it_is_given():
+    from evolve.analysis import sequence_grid
+    from evolve.run import load_run
+    from khepera_mj.controller import load_controller
+    # multiscale-held seed 1's best, committed: set 0 holds the bias of LLL, set 5 of RRR
+    run = ROOT / "results" / "beyond" / "multiscale-held" / "seed1"
+    c, cfg, _ = load_run(run / "best_gen50.json")
+    lower = load_controller(run / "lower.json")
+    b = c.parameters["task_bias_sets"]
+    with SerialPool() as pool:  # set 0's start, each cell a bias
+        over = sequence_grid(pool, cfg, c, lower, b[[0, 5], 0], b[[0, 5], 1],
+                             plane="task_bias_sets")[0][..., 0]
+        own = sequence_grid(pool, cfg, c, lower, *c.parameters["gamma_task0_sets"][0, :, None])[0]
+    assert own[0, 0, 0] == over[0, 0] == "LLL" and over[1, 1] == "RRR"
+    with pytest.raises(ValueError, match="--plane tau_task: .* choose one of gamma_task0_sets, "
+                                         "task_bias_sets"):
+        sequence_grid(None, cfg, c, lower, [0.0], [0.0], plane="tau_task")

@@ -185,6 +185,11 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
         r = json.loads((out / "diagnosis" / f"multiscale-band-seed1-gen50-{kind}.json")
                        .read_text())
         assert len(r["labels"]) == 3 and {len(row) for row in r["labels"]} == {3}
+    # multiscale-held's sets hold a bias, which picks their sequence: a scale map over it too
+    assert set(summary["scale_maps_task_bias"]) == {"multiscale-held"}
+    r = json.loads((out / "diagnosis" / "multiscale-held-seed1-gen50-scale-map-task-bias.json")
+                   .read_text())
+    assert r["plane"] == "task_bias_sets" and r["values"][0] == -5.0  # the genome's bias range
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]
     assert "top_level_split" not in summary["goals"]["two-level-same-neurons"]["50"]

@@ -38,11 +38,14 @@ def cmd_analyze(args) -> int:
         raise RunError(f"{args.analysis} takes one run folder, got {len(args.run)}")
     if args.individual is not None and args.generation is None:
         raise UsageError("--individual needs --generation G as well")
-    span = _span(args.range)
+    for option, value in (("--plane", args.plane), ("--task-set", args.task_set)):
+        if value is not None and args.analysis not in ("task-phase", "scale-map"):
+            raise UsageError(f"{option} is for task-phase and scale-map, not {args.analysis}")
+    span = _span(args.range) if args.range else None
     with make_pool(args.workers, args.scheduler, args.connect_timeout) as pool:
         if args.analysis == "boundary-dimension":
             _, summary, paths = boundary.analyze(
-                args.run[0], pool, grids=args.grids, span=span, zoom=args.zoom,
+                args.run[0], pool, grids=args.grids, span=span or (-10.0, 10.0), zoom=args.zoom,
                 seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
                 individual=args.individual, force=args.force, noise=not args.noiseless)
@@ -52,7 +55,7 @@ def cmd_analyze(args) -> int:
                 trials=args.trials, seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
                 individual=args.individual, force=args.force, motor_noise=_motor_noise(args),
-                scale=args.scale)
+                scale=args.scale, plane=args.plane, task_set=args.task_set)
     say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     return 0
 

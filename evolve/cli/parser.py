@@ -175,9 +175,20 @@ def build_parser() -> argparse.ArgumentParser:
                         "stability: one or more eight-goal runs, and the chance that at least 3 "
                         "count 6 stable goals)")
     a.add_argument("--grid", type=POSITIVE, default=21, help="cells per side (default 21)")
-    a.add_argument("--range", default="-10,10",
-                   help="task-phase, scale-map, boundary-dimension: gamma_task(0) range "
-                        "LO,HI (default -10,10)")
+    a.add_argument("--range",
+                   help="task-phase, scale-map, boundary-dimension: the map's range LO,HI "
+                        "(default -10,10 over gamma_task(0); over another --plane, its "
+                        "genome range)")
+    a.add_argument("--plane", metavar="SET",
+                   help="task-phase, scale-map: the parameter set whose two columns the map "
+                        "sweeps, the controller's other sets at their row 0 (default "
+                        "gamma_task0_sets, the task neurons' initial states: Figure 5; e.g. "
+                        "task_bias_sets, the bias multiscale-held's sets hold); files named "
+                        "-task-bias before .png and .json")
+    a.add_argument("--task-set", type=NONNEGATIVE, metavar="K",
+                   help="task-phase, scale-map: the controller's other parameter sets at task "
+                        "set K's row, e.g. its gamma_task(0) in a map over --plane "
+                        "task_bias_sets (default 0); files named -setK")
     a.add_argument("--scale", type=at_least(0.1, float), metavar="F",
                    help="scale-map: every corridor length times F, trials F times as long "
                         "(default 2: experiment 3's enlarged maze)")

@@ -9,14 +9,14 @@ a mark before any goes past it, so that a study stopped early has whole rows:
 
   1. retention: the retention analysis (stable sets kept at corridor scales 1.5, 2 and 3;
      scale 2 is experiment 3) of the baseline at 50, 100 and 200, with its task-phase and
-     scale maps (``--grid`` cells a side); then multiscale,
-     multiscale-from-baseline and multiscale-credit (whose genomes start as the baseline's
-     best at generation 50 of their seed), multiscale-band and multiscale-counter (whose genomes
-     start as multiscale's best at generation 50 of their seed), multiscale-tiebreak, multiscale-lowpass,
-     bottom-up-lowpass, bottom-up-ir and bottom-up-lower (those nearest the target first),
-     seeds 1-5, all ten to generation 50, then all ten to 100 (VARIANT/seedS,
-     post-evaluated at each), each analysed as the baseline at each mark as it gets there;
-     in retention/NAME-seedS-genG.json and .png, the maps in diagnosis/NAME-seedS-genG-KIND
+     scale maps (``--grid`` cells a side); then the variants of ``VARIANTS`` in that order
+     (those nearest the target first), seeds 1-5, all to generation 50, then all to 100
+     (VARIANT/seedS, post-evaluated at each), each analysed as the baseline at each mark as it
+     gets there: in retention/NAME-seedS-genG.json and .png, the maps in
+     diagnosis/NAME-seedS-genG-KIND (and a scale map over a held bias where the sets hold
+     one). Multiscale-from-baseline's and multiscale-credit's genomes start as the baseline's
+     best at generation 50 of their seed, and those ``STARTS`` names as the best at 50 of
+     that variant's same seed
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
@@ -55,11 +55,12 @@ from evolve.run import RunError
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
 VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "multiscale-band",
             "multiscale-counter", "multiscale-unlatched", "multiscale-held",
-            "multiscale-tiebreak", "multiscale-lowpass", "bottom-up-lowpass", "bottom-up-ir",
-            "bottom-up-lower")  # nearest the target first
+            "multiscale-held-from-multiscale", "multiscale-tiebreak", "multiscale-lowpass",
+            "bottom-up-lowpass", "bottom-up-ir", "bottom-up-lower")  # nearest the target first
 SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
 # seeded variants that start from a variant's runs (the others from the study's experiment 2)
-STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale"}
+STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale",
+          "multiscale-held-from-multiscale": "multiscale"}
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 

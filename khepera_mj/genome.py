@@ -287,7 +287,9 @@ class GenomeLayout:
     def seed(self, population: np.ndarray, controller: Controller, names: Sequence[str]
              ) -> np.ndarray:
         """``population`` (P, n_bits) with the blocks ``names`` of every genome set to the
-        nearest levels of ``controller``'s values (a curriculum: start from an evolved part)."""
+        nearest levels of ``controller``'s values (a curriculum: start from an evolved part).
+        A set of biases ``<group>_bias_sets`` the controller lacks starts every row at the
+        controller's own bias of that group (so the start runs as the controller did)."""
         out = np.array(population, dtype=np.uint8, copy=True)
         by_name = {blk.name: blk for blk in self.blocks}
         b = self.bits_per_param
@@ -297,12 +299,10 @@ class GenomeLayout:
                 raise ValueError(f"seed block {name!r} is not a free block of this genome "
                                  f"({', '.join(by_name)})")
             if name in self.set_names:  # a parameter set: the controller's own, by its name
-                if name not in controller.parameters:
-                    raise ValueError(f"the seeding controller has no parameter set {name!r}")
-                target, index = name, blk.index
+                x = self._seed_set(controller, name, blk.shape[0])
             else:
                 target, index = _block_index(controller.architecture, name)
-            x = np.asarray(controller.parameters[target], dtype=np.float64)[index]
+                x = np.asarray(controller.parameters[target], dtype=np.float64)[index]
             if x.shape != blk.shape:
                 raise ValueError(f"the seeding controller's block {name!r} has shape {x.shape}, "
                                  f"this genome's {blk.shape}")
@@ -310,6 +310,19 @@ class GenomeLayout:
             out[:, blk.offset:blk.offset + blk.n_bits] = \
                 ((q[:, None] >> self._shifts) & 1).astype(np.uint8).ravel()
         return out
+
+    @staticmethod
+    def _seed_set(controller: Controller, name: str, rows: int) -> np.ndarray:
+        if name in controller.parameters:
+            return np.asarray(controller.parameters[name], dtype=np.float64)
+        kind, group = set_target(name)
+        groups = controller.architecture.groups
+        if kind != "theta" or group not in groups:
+            raise ValueError(f"the seeding controller has no parameter set {name!r}"
+                             + (f" and no group {group!r} whose bias could start it"
+                                if kind == "theta" else ""))
+        bias = np.asarray(controller.parameters["theta"], dtype=np.float64)[groups[group]]
+        return np.tile(bias, (rows, 1))
 
     def controller(self, bits: np.ndarray, provenance: Mapping[str, Any] | None = None,
                    experiment: str = "", control_dt: float = 0.032) -> Controller:

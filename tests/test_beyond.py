@@ -64,6 +64,20 @@ def test_multiscale_from_baseline_starts_every_genome_as_the_top_down_best(tmp_p
         np.testing.assert_array_equal(start[k], v, err_msg=k)
 
 
+def test_multiscale_held_from_multiscale_starts_each_held_bias_at_the_start_s_own(tmp_path,
+                                                                                 top_down):
+    from evolve.episodes import set_trials
+    cfg = tiny(ROOT / "examples" / "beyond" / "multiscale-held-from-multiscale.toml")
+    run = Run(cfg, tmp_path / "run", lower=top_down)
+    start = run.evaluator.layout.controller(run.state.population[0], experiment="eight-goal")
+    task = top_down.architecture.groups["task"]
+    assert (start.parameters["task_bias_sets"] == top_down.parameters["theta"][task]).all()
+    # so the start runs exactly as the controller it starts from, set by set
+    own = tiny(ROOT / "evolve" / "experiments" / "eight-goal.toml")
+    for (*_, a), (*_, b) in zip(set_trials(cfg, start), set_trials(own, top_down)):
+        np.testing.assert_array_equal(a.activity, b.activity)
+
+
 def test_the_named_mechanisms():
     goals = {p.stem: len(build_layout(load_config(p).maze.params()).goals) for p in CONFIGS}
     assert goals["sixteen-goals"] == goals["third-level"] == goals["two-level-same-neurons"] == 16

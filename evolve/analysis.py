@@ -229,9 +229,8 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
               epoch: int = 0) -> dict:
     """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
     over gamma_task(0) (or ``plane``: :func:`sequence_grid`) a set takes the same sequence in
-    both mazes. Retention measures the
-    evolved sets; this is what selection at both scales has to choose from: the sequences
-    some initial state keeps (``counts_same``), and how much of the map keeps its sequence
+    both mazes. Retention measures the evolved sets; this is what selection at both scales
+    has to choose from: the sequences some initial state keeps (``counts_same``), and how much of the map keeps its sequence
     (``fraction_same``). With ``trials`` a cell, its label in each maze is its most frequent
     sequence (``share``: the fraction of its trials that reached that goal), and it keeps its
     sequence when the two are the same and each is reached in ``post_eval.stable_fraction``

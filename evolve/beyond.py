@@ -15,8 +15,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      gets there: in retention/NAME-seedS-genG.json and .png, the maps in
      diagnosis/NAME-seedS-genG-KIND (and a scale map over a held bias where the sets hold
      one). Multiscale-from-baseline's and multiscale-credit's genomes start as the baseline's
-     best at generation 50 of their seed, and those ``STARTS`` names as the best at 50 of
-     that variant's same seed
+     best at generation 50 of their seed, and those in ``STARTS`` as the best at 50 of the
+     variant it names, same seed
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
      boundary/depth3-seedS.json and .png (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4

@@ -41,12 +41,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numpy as np
-
-from khepera_mj.controller import load_controller
 from khepera_mj.files import atomic_write_text
 from evolve import boundary
-from evolve.analysis import GAMMA_PLANE
 from evolve.config import dumps_config, load_config
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
@@ -161,9 +157,10 @@ class Study:
         stem = self.out / "diagnosis" / f"{name}-seed{s}-gen{generations}"
         for kind in ("task-phase", "scale-map"):
             self.analyse(kind, kept, Path(f"{stem}-{kind}"), grid=self.grid)
-        for plane in held_planes(kept) if kept else ():
-            self.analyse("scale-map", kept, Path(f"{stem}-scale-map-" + plane.removesuffix(
-                "_sets").replace("_", "-")), grid=self.grid, plane=plane)
+        held = load_config(self.config(name)).fitness.held_biases if name in VARIANTS else ()
+        for group in held:
+            self.analyse("scale-map", kept, Path(f"{stem}-scale-map-{group}-bias"),
+                         grid=self.grid, plane=f"{group}_bias_sets")
         return self.analyse("retention", kept,
                             self.out / "retention" / f"{name}-seed{s}-gen{generations}")
 
@@ -354,13 +351,6 @@ def _map_line(r: dict) -> str:
     return (f"sequences in the map {fmt_range(r['sequences'])}; cells kept at scale 2 "
             f"{fmt_range(r['cells_kept'], '.0%')}, in {fmt_range(r['sequences_kept'])} "
             f"sequences")
-
-
-def held_planes(controller: Path) -> list[str]:
-    """The two-column parameter sets of a kept controller besides gamma_task(0): the biases
-    its sets hold (``fitness.held_biases``), which a map can sweep."""
-    sets = load_controller(controller).sets
-    return [k for k, v in sets.items() if k != GAMMA_PLANE and np.shape(v)[-1] == 2]
 
 
 def _seeds(r: dict) -> str:

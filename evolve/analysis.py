@@ -123,6 +123,12 @@ def control_threshold(values: np.ndarray, labels: np.ndarray, axis: int = 0) -> 
 GAMMA_PLANE = "gamma_task0_sets"  # Figure 5's plane: the task neurons' initial states
 
 
+def plane_tag(plane: str) -> str:
+    """What a map over ``plane`` adds to its file names: nothing for Figure 5's, else the
+    set's name ("-task-bias" for task_bias_sets)."""
+    return "" if plane == GAMMA_PLANE else "-" + plane.removesuffix("_sets").replace("_", "-")
+
+
 def check_plane(controller: Controller, plane: str) -> None:
     """A map's plane is one of the controller's parameter sets with two columns."""
     sets = {k: v for k, v in controller.sets.items() if np.shape(v)[-1] == 2}
@@ -230,10 +236,10 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     """Figure 5's map in the run's maze and at corridor scale ``scale``, cell by cell: where
     over gamma_task(0) (or ``plane``: :func:`sequence_grid`) a set takes the same sequence in
     both mazes. Retention measures the evolved sets; this is what selection at both scales
-    has to choose from: the sequences some initial state keeps (``counts_same``), and how much of the map keeps its sequence
-    (``fraction_same``). With ``trials`` a cell, its label in each maze is its most frequent
-    sequence (``share``: the fraction of its trials that reached that goal), and it keeps its
-    sequence when the two are the same and each is reached in ``post_eval.stable_fraction``
+    has to choose from: the sequences some initial state keeps (``counts_same``), and how
+    much of the map keeps its sequence (``fraction_same``). With ``trials`` a cell, its label
+    in each maze is its most frequent sequence (``share``: the fraction of its trials that
+    reached that goal), and it keeps its sequence when the two are the same and each is reached in ``post_eval.stable_fraction``
     of its trials, the post-evaluation's rule for a stable set; with one trial, when the
     trial in each maze reaches the same goal."""
     rule = cfg.post_eval.stable_fraction
@@ -531,9 +537,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
         if not 0 <= task_set < n_sets:
             raise RunError(f"{run_dir}: --task-set {task_set}: this controller carries sets "
                            f"0-{n_sets - 1}")
-        if plane != GAMMA_PLANE:
-            tag += "-" + plane.removesuffix("_sets").replace("_", "-")
-        tag += f"-set{task_set}" if task_set else ""
+        tag += plane_tag(plane) + (f"-set{task_set}" if task_set else "")
         span = span or plane_span(cfg, plane)
     evolved_noise = cfg.sim.motor_noise
     if motor_noise is not None:

@@ -43,6 +43,7 @@ from pathlib import Path
 
 from khepera_mj.files import atomic_write_text
 from evolve import boundary
+from evolve.analysis import plane_tag
 from evolve.config import dumps_config, load_config
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
@@ -158,9 +159,9 @@ class Study:
         for kind in ("task-phase", "scale-map"):
             self.analyse(kind, kept, Path(f"{stem}-{kind}"), grid=self.grid)
         held = load_config(self.config(name)).fitness.held_biases if name in VARIANTS else ()
-        for group in held:
-            self.analyse("scale-map", kept, Path(f"{stem}-scale-map-{group}-bias"),
-                         grid=self.grid, plane=f"{group}_bias_sets")
+        for plane in (f"{group}_bias_sets" for group in held):
+            self.analyse("scale-map", kept, Path(f"{stem}-scale-map{plane_tag(plane)}"),
+                         grid=self.grid, plane=plane)
         return self.analyse("retention", kept,
                             self.out / "retention" / f"{name}-seed{s}-gen{generations}")
 
@@ -318,7 +319,7 @@ def summarize(st: Study) -> dict:
         summary["retention"] = retention
     if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
-    if maps := _by_mark(st, "diagnosis", "-scale-map-task-bias", _map_row):
+    if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag("task_bias_sets"), _map_row):
         summary["scale_maps_task_bias"] = maps  # over the held bias (multiscale-held)
     dims = {}
     for depth in (3, 4):

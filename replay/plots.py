@@ -24,6 +24,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from khepera_mj.controller import set_target  # noqa: E402
 from khepera_mj.files import atomic_write_bytes  # noqa: E402
 
 
@@ -389,10 +390,8 @@ def _evolved_points(result: dict) -> list[tuple[int, float, float]]:
 def _plane_names(result: dict) -> tuple[str, str, str]:
     """What a map's axes are (y: column 0, x: column 1) and the plane in short: gamma_task(0)
     for Figure 5's map, else the set's symbol ("θ_task" for task_bias_sets, a held bias)."""
-    plane = result.get("plane", "gamma_task0_sets")
-    group = plane.removesuffix("_bias_sets") if plane.endswith("_bias_sets") else \
-        plane.removeprefix("gamma_").removesuffix("0_sets")
-    if plane.endswith("_bias_sets"):
+    kind, group = set_target(result.get("plane", "gamma_task0_sets"))
+    if kind == "theta":
         return f"θ_{group}0", f"θ_{group}1", f"θ_{group} (held bias)"
     return f"γ_{group}0(0)", f"γ_{group}1(0)", f"γ_{group}(0)"
 
@@ -461,7 +460,7 @@ def plot_task_phase(result: dict, path: str | Path) -> Path:
     ax.set_xlim(edges[0], edges[-1])
     ax.set_ylim(edges[0], edges[-1])
     y_name, x_name, plane = _plane_names(result)
-    if plane == "γ_task(0)":
+    if result.get("plane", "gamma_task0_sets") == "gamma_task0_sets":  # Figure 5's own words
         ax.set_xlabel("initial state of task neuron 1, γ_task1(0)")
         ax.set_ylabel("initial state of task neuron 0, γ_task0(0)")
     else:

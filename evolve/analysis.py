@@ -239,9 +239,9 @@ def scale_map(pool, cfg: Config, controller: Controller, lower, grid: int = 21,
     has to choose from: the sequences some initial state keeps (``counts_same``), and how
     much of the map keeps its sequence (``fraction_same``). With ``trials`` a cell, its label
     in each maze is its most frequent sequence (``share``: the fraction of its trials that
-    reached that goal), and it keeps its sequence when the two are the same and each is reached in ``post_eval.stable_fraction``
-    of its trials, the post-evaluation's rule for a stable set; with one trial, when the
-    trial in each maze reaches the same goal."""
+    reached that goal), and it keeps its sequence when the two are the same and each is
+    reached in ``post_eval.stable_fraction`` of its trials, the post-evaluation's rule for a
+    stable set; with one trial, when the trial in each maze reaches the same goal."""
     rule = cfg.post_eval.stable_fraction
     values, maps = np.linspace(span[0], span[1], grid), []
     for f in (1.0, scale):

@@ -78,6 +78,18 @@ def test_multiscale_held_from_multiscale_starts_each_held_bias_at_the_start_s_ow
         np.testing.assert_array_equal(a.activity, b.activity)
 
 
+def test_multiscale_held_frozen_evolves_only_the_sets_of_the_network_it_starts_from(tmp_path,
+                                                                                  top_down):
+    cfg = tiny(ROOT / "examples" / "beyond" / "multiscale-held-frozen.toml")
+    run = Run(cfg, tmp_path / "run", lower=top_down)
+    assert {blk.name for blk in run.evaluator.layout.blocks} == {"gamma_task0_sets",
+                                                                 "task_bias_sets"}
+    run.evolve(SerialPool())
+    best = run.best_controller()
+    for k in ("W", "V", "theta", "tau"):  # every weight, bias and time constant is the start's
+        np.testing.assert_array_equal(best.parameters[k], top_down.parameters[k], err_msg=k)
+
+
 def test_the_named_mechanisms():
     goals = {p.stem: len(build_layout(load_config(p).maze.params()).goals) for p in CONFIGS}
     assert goals["sixteen-goals"] == goals["third-level"] == goals["two-level-same-neurons"] == 16

@@ -344,6 +344,23 @@ def test_the_latch_probe_finds_that_multiscale_forgets_its_set_after_a_left_turn
     assert stable["multiscale-seed1"] == ["LLL", "RLL", "RRL", "RRR"]
 
 
+def test_the_latch_probe_finds_where_a_count_of_junctions_was_lost():
+    probe = _probe("latch")
+    beyond = ROOT / "results" / "beyond"
+    moved = {}
+    for run in ("multiscale/seed4", "multiscale-held-from-multiscale/seed4",
+                "multiscale-held-from-multiscale/seed1"):
+        row, _ = probe.probe(beyond / run / "best_gen50.json")
+        assert row["reach_third_junction"] == 12
+        moved[run] = row["moves_after_second_junction"]
+    # multiscale seed 4 counts junctions in a task neuron; held-from-multiscale seed 4, which
+    # started from it with a bias held on the task neurons, no longer counts after its first
+    # turn; seed 1 (a count in the control neurons) still does (BEYOND.md, "Why four")
+    assert len(moved["multiscale/seed4"]) >= 6
+    assert moved["multiscale-held-from-multiscale/seed4"] == []
+    assert len(moved["multiscale-held-from-multiscale/seed1"]) >= 3
+
+
 def test_multiscale_held_gives_each_task_set_a_bias_of_its_own_held_the_whole_trial():
     from evolve.analysis import sequence_grid
     from evolve.config import ConfigError

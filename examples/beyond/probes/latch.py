@@ -8,7 +8,11 @@ junction. The sets are grouped by the turns taken so far; for each group, the tu
 come and the spread of that state over the group (the largest difference, in any neuron,
 between two of its sets). A group of two or more sets whose spread is below ``SAME`` has
 forgotten which set it is: the same state gives the same turns from there on. A run whose sets
-reach one state after their first turn one way can only go on that way from there.
+reach one state after their first turn one way can only go on that way from there. And the
+sets whose state moves by more than ``MOVES`` (in any neuron) from ahead of the second
+junction to ahead of the third: a set whose state does not move there turns at the third
+junction as it did at the second, so a run none of whose sets moves there counts no junction
+after its first turn (BEYOND.md, Why four: two halves).
 
     python examples/beyond/probes/latch.py [RUN ...] [--json FILE] [--plot PNG]
 
@@ -33,6 +37,7 @@ from khepera_mj.files import atomic_write_text
 ROOT = Path(__file__).resolve().parents[3]
 AHEAD = 40  # steps before a junction the state is read (the other probes')
 SAME = 0.05  # a group's spread below this: one state
+MOVES = 0.1  # a set whose state moves more than this from one junction to the next: a count
 RETENTION = ROOT / "results" / "beyond" / "retention"
 
 
@@ -93,10 +98,13 @@ def probe(path: Path) -> tuple[dict, list[dict]]:
     rows = trips(src, own)
     grp = groups_after_turns(rows)
     forgot = [g["after"] for g in grp if g["sets"] > 1 and g["spread"] < SAME]
+    late = [r for r in rows if len(r["state"]) > 2]
+    moved = [r["set"] for r in late if np.abs(r["state"][2] - r["state"][1]).max() > MOVES]
     return {"controller": str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path),
             "goals": [r["turns"] for r in rows], "groups": grp, "forgotten_after": forgot,
             "forgotten_after_first_turn": [h for h in forgot if len(h) == 1],
-            "two_switch_goals": sum(switches(r["turns"]) == 2 for r in rows)}, rows
+            "two_switch_goals": sum(switches(r["turns"]) == 2 for r in rows),
+            "moves_after_second_junction": moved, "reach_third_junction": len(late)}, rows
 
 
 def run_name(path: Path) -> str:
@@ -161,11 +169,14 @@ def main() -> None:
             drawn.append((f"{run_name(path)}: one state after "
                           f"{', '.join(row['forgotten_after']) or 'no turns'}", rows))
         print(f"{row['controller']}: one state after {', '.join(row['forgotten_after']) or '-'}; "
+              f"moves between the second and third junctions in "
+              f"{len(row['moves_after_second_junction'])} of {row['reach_third_junction']} sets; "
               + "; ".join(f"after {g['after']} {g['sets']} sets, spread {g['spread']:.3f}, "
                           f"then {'/'.join(g['futures'])}" for g in row["groups"]), flush=True)
     first = [r for r in record["runs"] if r["forgotten_after_first_turn"]]
     print(f"one state after the first turn (two or more sets): {len(first)} of "
-          f"{len(record['runs'])} runs: " + ", ".join(run_name(Path(r["controller"])) for r in first))
+          f"{len(record['runs'])} runs: "
+          + ", ".join(run_name(Path(r["controller"])) for r in first))
     atomic_write_text(args.json, json.dumps(record, indent=1) + "\n")
     plot(drawn, args.plot)
     print(f"wrote {args.json} and {args.plot}")

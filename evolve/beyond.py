@@ -41,6 +41,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from khepera_mj.controller import bias_sets
 from khepera_mj.files import atomic_write_text
 from evolve import boundary
 from evolve.analysis import plane_tag
@@ -161,7 +162,7 @@ class Study:
         for kind in ("task-phase", "scale-map"):
             self.analyse(kind, kept, Path(f"{stem}-{kind}"), grid=self.grid)
         held = load_config(self.config(name)).fitness.held_biases if name in VARIANTS else ()
-        for plane in (f"{group}_bias_sets" for group in held):
+        for plane in map(bias_sets, held):
             self.analyse("scale-map", kept, Path(f"{stem}-scale-map{plane_tag(plane)}"),
                          grid=self.grid, plane=plane)
         return self.analyse("retention", kept,
@@ -321,7 +322,7 @@ def summarize(st: Study) -> dict:
         summary["retention"] = retention
     if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
-    if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag("task_bias_sets"), _map_row):
+    if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag(bias_sets("task")), _map_row):
         summary["scale_maps_task_bias"] = maps  # over the held bias (multiscale-held)
     dims = {}
     for depth in (3, 4):

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Annotated, ClassVar, Protocol
 
 import numpy as np
 
+from khepera_mj.controller import bias_sets
 from khepera_mj.maze import MazeLayout, enlarged
 from khepera_mj.registry import Registry
 from evolve.schema import Field, FitnessSection
@@ -281,7 +282,7 @@ class EightGoalTask(TreeMazeTask):
         self.stable_fraction = cfg.post_eval.stable_fraction
         self.scales = list(f.scales)
         self.partial_credit = f.partial_credit
-        self.sets = ["gamma_task0_sets"] + [f"{g}_bias_sets" for g in f.held_biases]
+        self.sets = ["gamma_task0_sets"] + [bias_sets(g) for g in f.held_biases]
         if len(self.scales) > 1:  # the run's maze with its lengths scaled, trials as long
             self.mazes = [(enlarged(layout.params, s) if s != 1.0 else layout.params,
                            int(round(self.steps * s))) for s in self.scales]

@@ -61,7 +61,7 @@ from khepera_mj.registry import Registry, RegistryError
 
 __all__ = ["Architecture", "Group", "BatchController", "Controller", "ControllerFileError",
            "save_controller", "load_controller", "dumps_controller", "loads_controller",
-           "ARCHITECTURES", "set_target", "FORMAT", "VERSION"]
+           "ARCHITECTURES", "set_target", "bias_sets", "FORMAT", "VERSION"]
 
 FORMAT = "khepera-mj-controller"
 VERSION = 2  # 2 added control_dt; version-1 files were all evolved at 32 ms
@@ -72,6 +72,12 @@ _GAMMA_SET = re.compile(r"^gamma_(\w+?)0_sets$")
 
 class ControllerFileError(ValueError):
     """A controller file (or a controller about to be written) is invalid; message is one line."""
+
+
+def bias_sets(group: str) -> str:
+    """The name of the parameter set whose rows bias ``group``'s neurons, one row a set
+    (``task`` -> ``task_bias_sets``): the name :func:`set_target` reads as ("theta", group)."""
+    return f"{group}_bias_sets"
 
 
 def set_target(name: str) -> tuple[str, str] | None:

@@ -163,7 +163,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     cmd = ("beyond", "--study", study, "--out", out, "--seeds", "1", "--population", "4",
            "--trial-steps", "40", "--shrink", "100", "--grids", "5,9", "--grid", "3",
            "--workers", "1")
-    r = khepera(*cmd)
+    r = khepera(*cmd, timeout=900)  # the whole pipeline: 300 s was too few on a busy machine
     # the baseline's generation-200 analysis waits: this study stopped at generation 2
     assert "best_gen2.json is not there yet" not in r.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -207,7 +207,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     for depth in (3, 4):
         assert (out / "boundary" / f"depth{depth}-seed1.png").read_bytes()[:4] == b"\x89PNG"
     before = {p: p.read_bytes() for p in out.rglob("*.json")}
-    khepera(*cmd, "--silent")
+    khepera(*cmd, "--silent", timeout=900)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
                 "--shrink", "100")

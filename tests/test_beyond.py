@@ -90,6 +90,20 @@ def test_multiscale_held_frozen_evolves_only_the_sets_of_the_network_it_starts_f
         np.testing.assert_array_equal(best.parameters[k], top_down.parameters[k], err_msg=k)
 
 
+def test_multiscale_held_control_frozen_keeps_the_control_neurons_and_frees_the_higher_level(
+        tmp_path, top_down):
+    cfg = tiny(ROOT / "examples" / "beyond" / "multiscale-held-control-frozen.toml")
+    run = Run(cfg, tmp_path / "run", lower=top_down)
+    assert {blk.name for blk in run.evaluator.layout.blocks} == {
+        "W_higher_from_control", "W_higher_from_higher", "theta_higher", "tau_higher",
+        "gamma_task0_sets", "task_bias_sets"}
+    run.evolve(SerialPool())
+    best, start = run.best_controller().parameters, top_down.parameters
+    g = top_down.architecture.groups
+    for k in ("W", "theta", "tau"):  # everything into the control neurons is the start's
+        np.testing.assert_array_equal(best[k][g["control"]], start[k][g["control"]], err_msg=k)
+
+
 def test_the_named_mechanisms():
     goals = {p.stem: len(build_layout(load_config(p).maze.params()).goals) for p in CONFIGS}
     assert goals["sixteen-goals"] == goals["third-level"] == goals["two-level-same-neurons"] == 16

@@ -176,8 +176,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                                          "multiscale-held-frozen", "multiscale-held-trials4",
                                          "multiscale-held-frozen-trials4",
                                          "multiscale-held-control-frozen"}
-    # multiscale-band's and -counter's runs start from multiscale's (STARTS), the others'
-    # from the study's
+    # the runs of the variants in STARTS start from multiscale's, the others' from the study's
     for v in ("multiscale-band", "multiscale-counter", "multiscale-held-from-multiscale",
               "multiscale-held-frozen", "multiscale-held-trials4",
               "multiscale-held-frozen-trials4", "multiscale-held-control-frozen"):

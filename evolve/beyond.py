@@ -55,7 +55,8 @@ VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "mult
             "multiscale-counter", "multiscale-unlatched", "multiscale-held",
             "multiscale-held-from-multiscale", "multiscale-held-frozen",
             "multiscale-held-trials4", "multiscale-held-frozen-trials4",
-            "multiscale-held-control-frozen", "multiscale-tiebreak", "multiscale-lowpass",
+            "multiscale-held-control-frozen", "multiscale-held-control-frozen-trials4",
+            "multiscale-tiebreak", "multiscale-lowpass",
             "bottom-up-lowpass", "bottom-up-ir", "bottom-up-lower")  # nearest the target first
 SEED_FROM = 50  # a seeded variant starts from its top-down run's best at this generation
 # seeded variants that start from a variant's runs (the others from the study's experiment 2)
@@ -63,7 +64,8 @@ STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale",
           "multiscale-held-from-multiscale": "multiscale",
           "multiscale-held-frozen": "multiscale", "multiscale-held-trials4": "multiscale",
           "multiscale-held-frozen-trials4": "multiscale",
-          "multiscale-held-control-frozen": "multiscale"}
+          "multiscale-held-control-frozen": "multiscale",
+          "multiscale-held-control-frozen-trials4": "multiscale"}
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 

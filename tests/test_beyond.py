@@ -116,6 +116,10 @@ def test_the_named_mechanisms():
     fitness = {p.stem: load_config(p).fitness for p in CONFIGS}
     assert fitness["multiscale-lowpass"] == fitness["multiscale"]
     assert fitness["multiscale"].partial_credit == 0 < fitness["multiscale-tiebreak"].partial_credit
+    cf = "multiscale-held-control-frozen"  # and its twin with twice the trials at each scale
+    assert fitness[f"{cf}-trials4"].trials == 2 * fitness[cf].trials
+    assert load_config(CONFIGS[0].with_name(f"{cf}-trials4.toml")).genome == \
+        load_config(CONFIGS[0].with_name(f"{cf}.toml")).genome
 
 
 def test_the_low_pass_relay_is_slow_and_the_only_path_up():

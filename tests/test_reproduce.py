@@ -175,11 +175,13 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                                          "multiscale-held", "multiscale-held-from-multiscale",
                                          "multiscale-held-frozen", "multiscale-held-trials4",
                                          "multiscale-held-frozen-trials4",
-                                         "multiscale-held-control-frozen"}
+                                         "multiscale-held-control-frozen",
+                                         "multiscale-held-control-frozen-trials4"}
     # the runs of the variants in STARTS start from multiscale's, the others' from the study's
     for v in ("multiscale-band", "multiscale-counter", "multiscale-held-from-multiscale",
               "multiscale-held-frozen", "multiscale-held-trials4",
-              "multiscale-held-frozen-trials4", "multiscale-held-control-frozen"):
+              "multiscale-held-frozen-trials4", "multiscale-held-control-frozen",
+              "multiscale-held-control-frozen-trials4"):
         assert (out / v / "seed1" / "lower.json").read_bytes() == \
             (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
@@ -195,7 +197,8 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
                                                      "multiscale-held-frozen",
                                                      "multiscale-held-trials4",
                                                      "multiscale-held-frozen-trials4",
-                                                     "multiscale-held-control-frozen"}
+                                                     "multiscale-held-control-frozen",
+                                                     "multiscale-held-control-frozen-trials4"}
     r = json.loads((out / "diagnosis" / "multiscale-held-seed1-gen50-scale-map-task-bias.json")
                    .read_text())
     assert r["plane"] == "task_bias_sets" and r["values"][0] == -5.0  # the genome's bias range

@@ -608,7 +608,9 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     post-evaluation's rule gives, drawn again and again from those chances, with the count the
     run's own post-evaluation made."""
     sets, rule = result["sets"], result["rule"]
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [3, 2]})
+    height = max(4.4, 1.9 + 0.21 * len(sets))  # 12 sets in 4.4 inches, more sets taller
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, height),
+                                 gridspec_kw={"width_ratios": [3, 2]})
     n = result["trials"]
     y = np.arange(len(sets))
     for r, yy in zip(sets, y):

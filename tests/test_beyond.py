@@ -105,21 +105,21 @@ def test_multiscale_held_control_frozen_keeps_the_control_neurons_and_frees_the_
 
 
 def test_the_named_mechanisms():
-    goals = {p.stem: len(build_layout(load_config(p).maze.params()).goals) for p in CONFIGS}
+    cfgs = {p.stem: load_config(p) for p in CONFIGS}
+    goals = {k: len(build_layout(c.maze.params()).goals) for k, c in cfgs.items()}
     assert goals["sixteen-goals"] == goals["third-level"] == goals["two-level-same-neurons"] == 16
-    arch = {p.stem: load_config(p).network.architecture() for p in CONFIGS}
+    arch = {k: c.network.architecture() for k, c in cfgs.items()}
     assert arch["bottom-up-ir"].inputs == ("lower", "higher")
     assert ("higher", "lower") in arch["bottom-up-lower"].connections
     assert arch["third-level"].n == arch["two-level-same-neurons"].n == 16
     assert "top" in arch["third-level"].levels
     assert arch["multiscale-lowpass"] == arch["bottom-up-lowpass"]
-    fitness = {p.stem: load_config(p).fitness for p in CONFIGS}
+    fitness = {k: c.fitness for k, c in cfgs.items()}
     assert fitness["multiscale-lowpass"] == fitness["multiscale"]
     assert fitness["multiscale"].partial_credit == 0 < fitness["multiscale-tiebreak"].partial_credit
     cf = "multiscale-held-control-frozen"  # and its twin with twice the trials at each scale
     assert fitness[f"{cf}-trials4"].trials == 2 * fitness[cf].trials
-    assert load_config(CONFIGS[0].with_name(f"{cf}-trials4.toml")).genome == \
-        load_config(CONFIGS[0].with_name(f"{cf}.toml")).genome
+    assert cfgs[f"{cf}-trials4"].genome == cfgs[cf].genome
 
 
 def test_the_low_pass_relay_is_slow_and_the_only_path_up():

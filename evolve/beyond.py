@@ -18,7 +18,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      best at generation 50 of their seed, and those in ``STARTS`` as the best at 50 of the
      variant it names, same seed
   2. the fractal question at depth 3: the boundary dimension of the baseline at generation 50,
-     boundary/depth3-seedS.json and .png (two zooms on seed 1)
+     with the run's noise and without, boundary/depth3-seedS.json and .png and
+     depth3-seedS-noiseless (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
   4. sixteen-goals seeds 1-3 on to 200
   5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100
@@ -67,6 +68,10 @@ STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale",
           "multiscale-held-control-frozen": "multiscale",
           "multiscale-held-control-frozen-trials4": "multiscale"}
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
+# the boundary dimension's two maps: with the run's noise, a set's unsteady trials speckle
+# the map where its sequences meet (the baseline's seed 2 at 50: 1.96, its shuffled labels
+# 2.01), so the map without noise is the deterministic boundary the fractal question asks of
+BOUNDARY_NOISE = (("", True), ("-noiseless", False))
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"
 
 
@@ -141,6 +146,15 @@ class Study:
         return analyse_once(kind, controller, stem.with_suffix(".png"),
                             stem.with_suffix(".json"), self.pools, self.quiet, "beyond",
                             **options)
+
+    def boundary(self, controller: Path | None, depth: int, s: int) -> None:
+        """The boundary dimension of a kept controller of seed ``s`` in the depth-``depth``
+        maze, once with the run's noise and once without (``BOUNDARY_NOISE``), two zooms on
+        seed 1."""
+        for tag, noise in BOUNDARY_NOISE:
+            self.analyse("boundary-dimension", controller,
+                         self.out / "boundary" / f"depth{depth}-seed{s}{tag}",
+                         zoom=2 if s == 1 else 0, noise=noise)
 
     def kept(self, run: Path, generations: int) -> Path | None:
         """A run's controller kept at a mark; None (said) where the run has not reached it:
@@ -221,13 +235,10 @@ def beyond(out: Path, study: Path, **options) -> dict:
                 st.retention(v, st.out / v / f"seed{s}", s, m)
     # 2., 3. the boundary dimension at depth 3 and depth 4, sixteen goals to 50
     for s, run in zip(st.seeds, baseline):
-        st.analyse("boundary-dimension", st.kept(run, 50),
-                   st.out / "boundary" / f"depth3-seed{s}", zoom=2 if s == 1 else 0)
+        st.boundary(st.kept(run, 50), 3, s)
     st.evolve(st.config("sixteen-goals"), "sixteen-goals", st.seeds, 50)
     for s in st.seeds:
-        run = st.out / "sixteen-goals" / f"seed{s}"
-        st.analyse("boundary-dimension", st.kept(run, 50),
-                   st.out / "boundary" / f"depth4-seed{s}", zoom=2 if s == 1 else 0)
+        st.boundary(st.kept(st.out / "sixteen-goals" / f"seed{s}", 50), 4, s)
     # 4. sixteen goals to 200
     three = st.seeds[:3]
     st.evolve(st.config("sixteen-goals"), "sixteen-goals", three, 200, marks=(50,))
@@ -330,10 +341,10 @@ def summarize(st: Study) -> dict:
     if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag(bias_sets("task")), _map_row):
         summary["scale_maps_task_bias"] = maps  # over the held bias (multiscale-held)
     dims = {}
-    for depth in (3, 4):
+    for depth, tag in ((d, t) for d in (3, 4) for t, _ in BOUNDARY_NOISE):
         rows = {}
         for s in st.seeds:
-            r = read_json(st.out / "boundary" / f"depth{depth}-seed{s}.json")
+            r = read_json(st.out / "boundary" / f"depth{depth}-seed{s}{tag}.json")
             if r is not None and "error" not in r:
                 d = r["dimension"]
                 rows[s] = {"dimension": d["dimension"], "ci95": d["ci95"],
@@ -341,7 +352,7 @@ def summarize(st: Study) -> dict:
                            "smooth": r["baselines"]["smooth"]["dimension"]["dimension"],
                            "shuffled": r["baselines"]["shuffled"]["dimension"]["dimension"]}
         if rows:
-            dims[f"depth{depth}"] = {"seeds": rows, **{
+            dims[f"depth{depth}{tag}"] = {"seeds": rows, **{
                 k: stats([r[k] for r in rows.values()])
                 for k in ("dimension", "across_grids", "smooth", "shuffled")}}
     if dims:

@@ -184,7 +184,8 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
               "multiscale-held-control-frozen-trials4"):
         assert (out / v / "seed1" / "lower.json").read_bytes() == \
             (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
-    assert set(summary["boundary_dimension"]) == {"depth3", "depth4"}
+    assert set(summary["boundary_dimension"]) == {"depth3", "depth4", "depth3-noiseless",
+                                                  "depth4-noiseless"}
     # beside each retention analysis its task-phase and scale maps, 3 x 3 cells here
     assert set(summary["scale_maps"]) == set(summary["retention"])
     for kind in ("task-phase", "scale-map"):
@@ -211,8 +212,10 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert {"50", "200", "500"} <= set(summary["goals"][best[0]])  # its best seed to 500 too
     merged = (out / f"{best[0]}.toml").read_text()
     assert 'name = "depth4"' in merged and "task_sets = 24" in merged
-    for depth in (3, 4):
-        assert (out / "boundary" / f"depth{depth}-seed1.png").read_bytes()[:4] == b"\x89PNG"
+    for depth, tag in ((3, ""), (4, ""), (3, "-noiseless"), (4, "-noiseless")):
+        assert (out / "boundary" / f"depth{depth}-seed1{tag}.png").read_bytes()[:4] == b"\x89PNG"
+        r = json.loads((out / "boundary" / f"depth{depth}-seed1{tag}.json").read_text())
+        assert r["noise"] is (tag == "")
     before = {p: p.read_bytes() for p in out.rglob("*.json")}
     khepera(*cmd, "--silent", timeout=900)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before

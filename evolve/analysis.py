@@ -375,12 +375,20 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
     return {"trials": trials, "draws": draws, "rule": {"trials": n_rule, "stable_fraction": rule},
             "labels": labels, "sets": sets,
             "stable_goals_by_estimate": len(goals_estimate),
+            "stable_target": stable_target(len(labels)),
             "goals_found": len({lab for lab, c in zip(labels, counts.sum(axis=0)) if c}),
             "stable_goals_distribution": dist.tolist(),
             "stable_goals_mean": float(n_stable.mean()),
             "stable_goals_at_least": {str(k): float(dist[k:].sum())
                                       for k in range(len(labels) + 1)},
             "goals_found_mean": float(n_found.mean()), "fitness": fitness}
+
+
+def stable_target(n_goals: int) -> int:
+    """The stable-goal count a controller of ``n_goals`` goals is measured against: three
+    quarters of them, the 6 of 8 of the run the paper analyses (SPEC section 8) and the 12 of
+    16 BEYOND.md's sixteen-goal runs aim at."""
+    return -(-3 * n_goals // 4)
 
 
 def fitness_draws(task, goal: np.ndarray, n_trials: int, draws: int,
@@ -586,11 +594,12 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             result["post_eval"] = {"path": str(own[0]), "stable_goals": len(
                 {r["most_frequent"] for r in own[1] if r["stable"]})}
         plots.plot_stability(result, figure)
-        at_least = result["stable_goals_at_least"]
+        at_least, target = result["stable_goals_at_least"], result["stable_target"]
         summary = (f"{result['stable_goals_by_estimate']} sets' goals stable by the estimate "
                    f"of {trials} trials a set; the post-evaluation's rule "
                    f"({result['rule']['trials']} trials) counts {result['stable_goals_mean']:.2f}"
-                   f" stable goals on average, at least 6 with chance {at_least.get('6', 0):.2f}"
+                   f" stable goals on average, at least {target} with chance "
+                   f"{at_least.get(str(target), 0):.2f}"
                    + ("" if result["fitness"] is None else
                       f"; fitness of an evaluation ({result['fitness']['trials_per_set']} trials "
                       f"a set) {result['fitness']['mean']:.2f} ± {result['fitness']['sd']:.2f}"))

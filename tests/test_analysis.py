@@ -5,7 +5,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from evolve.analysis import fitness_draws, rule_draws, topological_order
+from evolve.analysis import fitness_draws, rule_draws, stable_target, topological_order
 from evolve.config import load_config
 from evolve.evaluate import Evaluator
 from khepera_mj.controller import load_controller
@@ -159,6 +159,9 @@ def test_stability_on_a_real_run(runs, tmp_path):
                 "--workers", 1, "--quiet")
     assert r.stdout.startswith("stability: ") and png.read_bytes()[:4] == b"\x89PNG"
     res = json.loads(js.read_text())
+    # measured against three quarters of the goals: 6 of 8 here, 12 of a 16-goal maze's
+    assert res["stable_target"] == 6 and "at least 6 with chance" in r.stdout
+    assert [stable_target(n) for n in (4, 8, 16)] == [3, 6, 12]
     assert len(res["sets"]) == 12 and res["trials"] == 3
     assert all(sum(s["counts"].values()) == 3 for s in res["sets"])
     assert res["rule"] == {"trials": 10, "stable_fraction": 0.7}

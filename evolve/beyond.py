@@ -69,7 +69,7 @@ STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale",
           "multiscale-held-control-frozen-trials4": "multiscale"}
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
 # the boundary dimension's two maps: with the run's noise, a set's unsteady trials speckle
-# the map where its sequences meet (the baseline's seed 2 at 50: 1.96, its shuffled labels
+# the map where its sequences meet (the baseline at 50: 1.76, 1.61-1.96, its shuffled labels
 # 2.01), so the map without noise is the deterministic boundary the fractal question asks of
 BOUNDARY_NOISE = (("", True), ("-noiseless", False))
 CONFIGS = Path(__file__).resolve().parent.parent / "examples" / "beyond"

@@ -599,7 +599,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                    f"of {trials} trials a set; the post-evaluation's rule "
                    f"({result['rule']['trials']} trials) counts {result['stable_goals_mean']:.2f}"
                    f" stable goals on average, at least {target} with chance "
-                   f"{at_least.get(str(target), 0):.2f}"
+                   f"{at_least[str(target)]:.2f}"
                    + ("" if result["fitness"] is None else
                       f"; fitness of an evaluation ({result['fitness']['trials_per_set']} trials "
                       f"a set) {result['fitness']['mean']:.2f} ± {result['fitness']['sd']:.2f}"))

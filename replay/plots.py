@@ -667,8 +667,8 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     bx.set_xlabel(f"stable goals the post-evaluation's rule counts ({rule['trials']} trials a "
                   f"set)", fontsize=8.5)
     bx.set_ylabel("chance")
-    target = result.get("stable_target", 6)  # records made before the key: 8 goals' 6
-    chance = result["stable_goals_at_least"].get(str(target), 0.0)
+    target = result["stable_target"]
+    chance = result["stable_goals_at_least"][str(target)]
     bx.set_title(f"mean {result['stable_goals_mean']:.2f}; at least {target} with chance "
                  f"{chance:.2f}\n"
                  f"({result['draws']:,} draws from the estimated chances)", fontsize=10)

@@ -240,6 +240,19 @@ def test_the_third_level_split_by_hand():
     assert top_level_split(post([None] * 6), 3) is None
 
 
+def test_beyond_summary_gives_the_boundary_dimension_to_two_decimals():
+    from evolve.beyond import format_summary
+
+    def st(median, lo, hi):
+        return {"median": median, "min": lo, "max": hi}
+    summary = {"boundary_dimension": {"depth3-noiseless": {
+        "dimension": st(1.5912345, 1.4567, 1.6891), "smooth": st(1.05, 1.0498, 1.0912),
+        "shuffled": st(2.0107, 2.0101, 2.0113), "seeds": [1, 2, 3, 4, 5]}}}
+    assert format_summary(summary) == (
+        "boundary dimension, depth3-noiseless: 1.59 (1.46-1.69) (smooth 1.05 (1.05-1.09), "
+        "shuffled 2.01 (2.01-2.01); 5 seeds)")
+
+
 def test_beyond_without_its_study_says_what_to_run(tmp_path):
     r = khepera("beyond", "--study", tmp_path / "none", "--out", tmp_path / "b", check=False)
     assert r.returncode != 0 and len(r.stderr.splitlines()) == 1

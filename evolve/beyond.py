@@ -391,7 +391,7 @@ def format_summary(summary: dict) -> str:
             for g, r in by_g.items():
                 lines.append(f"{label}, {name}, generation {g}: {line(r)} ({_seeds(r)})")
     for depth, r in summary.get("boundary_dimension", {}).items():
-        d = ".2f"  # a box count over 1.2 decades: two decimals, as BEYOND's table has them
+        d = ".2f"  # two decimals, as BEYOND.md's tables give them
         lines.append(f"boundary dimension, {depth}: {fmt_range(r['dimension'], d)} (smooth "
                      f"{fmt_range(r['smooth'], d)}, shuffled {fmt_range(r['shuffled'], d)}; "
                      f"{_seeds(r)})")

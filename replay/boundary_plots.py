@@ -172,8 +172,9 @@ def plot_boundary_dimension(result: dict, path: str | Path, title: str | None = 
     names = {"C": "C: collision, no goal", "-": "-: no turn, no goal"}
     handles = [Patch(facecolor=c, edgecolor="0.3", label=names.get(s, s))
                for s, c in colours.items()]
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 12), fontsize=7,
-               frameon=False, bbox_to_anchor=(0.5, -0.05))
+    # hung from its top edge, so that a third row of labels grows down, off the fit's notes
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(handles), 12), fontsize=7,
+               frameon=False, bbox_to_anchor=(0.5, 0.006))
     noise = result.get("noise")
     fig.suptitle(title or "Turn sequence over γ_task(0) at increasing resolution: is the "
                  "boundary fractal?" + ("" if noise is None else

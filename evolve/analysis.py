@@ -595,8 +595,10 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                 {r["most_frequent"] for r in own[1] if r["stable"]})}
         plots.plot_stability(result, figure)
         at_least, target = result["stable_goals_at_least"], result["stable_target"]
-        summary = (f"{result['stable_goals_by_estimate']} sets' goals stable by the estimate "
-                   f"of {trials} trials a set; the post-evaluation's rule "
+        held = sum(r["stable_by_estimate"] for r in result["sets"])
+        summary = (f"{result['stable_goals_by_estimate']} distinct goals held at "
+                   f"{result['rule']['stable_fraction']:.0%} or more of {trials} trials a set "
+                   f"({held} sets); the post-evaluation's rule "
                    f"({result['rule']['trials']} trials) counts {result['stable_goals_mean']:.2f}"
                    f" stable goals on average, at least {target} with chance "
                    f"{at_least[str(target)]:.2f}"

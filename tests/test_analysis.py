@@ -161,6 +161,9 @@ def test_stability_on_a_real_run(runs, tmp_path):
     res = json.loads(js.read_text())
     # measured against three quarters of the goals: 6 of 8 here, 12 of a 16-goal maze's
     assert res["stable_target"] == 6 and "at least 6 with chance" in r.stdout
+    held = sum(s["stable_by_estimate"] for s in res["sets"])  # distinct goals, and their sets
+    assert (f"{res['stable_goals_by_estimate']} distinct goals held at 70% or more of 3 trials "
+            f"a set ({held} sets)") in r.stdout
     assert [stable_target(n) for n in (4, 8, 16)] == [3, 6, 12]
     assert len(res["sets"]) == 12 and res["trials"] == 3
     assert all(sum(s["counts"].values()) == 3 for s in res["sets"])

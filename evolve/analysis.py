@@ -36,6 +36,7 @@ from evolve.episodes import default_seed, trial_spec, write_episode
 from evolve.evaluate import (SINGLE, Evaluator, Trials, chunks, concat_results, make_context,
                              run_params)
 from evolve.run import Run, RunError, load_run, post_evaluate, read_run_config
+from evolve.tasks import epoch_label
 
 COLLISION = "C"
 
@@ -366,7 +367,8 @@ def stability(pool, cfg: Config, controller: Controller, lower, trials: int = 10
     for i in range(n_sets):
         k = int(np.argmax(counts[i, :len(labels)]))
         p = float(chances[i, k]) if counts[i, k] else 0.0
-        sets.append({"set": i, "most_frequent": labels[k] if counts[i, k] else None,
+        sets.append({"set": i, "label": epoch_label(task, i),
+                     "most_frequent": labels[k] if counts[i, k] else None,
                      "chance": p, "interval": _wilson(int(counts[i, k]), trials),
                      "stable_by_estimate": bool(counts[i, k] and p >= rule),
                      "counts": {**{lab: int(c) for lab, c in zip(labels, counts[i]) if c},

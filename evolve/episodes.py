@@ -16,6 +16,7 @@ from replay.episode import Recording, TrialSpec, run_trial, trial_scene
 from replay.log import write_log
 from evolve.config import Config, dumps_config
 from evolve.evaluate import SINGLE, Evaluator
+from evolve.tasks import epoch_label
 
 
 def default_seed(seed: int) -> list[int]:
@@ -37,8 +38,7 @@ def trial_spec(cfg: Config, controller: Controller, task, *, epoch: int = 0,
             continue
         if name in controller.parameters:
             select[name] = int(np.asarray(rows).ravel()[0])
-    label = (task.epoch_label(epoch) if hasattr(task, "epoch_label") else
-             f"epoch {task.epoch_name(epoch)}") if not initial else \
+    label = epoch_label(task, epoch) if not initial else \
         "initial " + ", ".join(f"{g} {v}" for g, v in initial.items())
     return TrialSpec(maze=(maze or cfg.maze.params()).to_dict(), drive=drive or cfg.sim.drive,
                      steps=steps or task.steps, seed=list(seed or default_seed(0)),

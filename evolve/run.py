@@ -47,6 +47,7 @@ from evolve.evaluate import (EVOLVE, POST_EVAL, Evaluator, chunk_calls, concat_r
 from evolve.ga import GA, GAState
 from evolve.pool import numerics, numerics_changed
 from evolve.records import DATABASE, RecordsError, RunDatabase, run_info, spread, trial_rows
+from evolve.tasks import epoch_label
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -289,8 +290,7 @@ class Run:
         """The run row and epochs; no row past the checkpoint (a kill after a generation's
         rows were committed, before its checkpoint was renamed, left some)."""
         task = self.task
-        epochs = [(e, task.epoch_name(e), task.epoch_label(e) if hasattr(task, "epoch_label")
-                   else f"epoch {task.epoch_name(e)}") for e in range(task.n_epochs)]
+        epochs = [(e, task.epoch_name(e), epoch_label(task, e)) for e in range(task.n_epochs)]
         info = run_info(self.cfg, (self.out / "config.toml").read_text(),
                         None if self.lower is None else dumps_controller(self.lower),
                         self.evaluator.layout.n_bits, run_name(self.cfg))

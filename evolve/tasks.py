@@ -73,6 +73,13 @@ class Task(Protocol):
 TASKS: Registry[type] = Registry("task", "khepera_mj.tasks")
 
 
+def epoch_label(task: Task, epoch: int) -> str:
+    """The epoch as people read it: the task's own ``epoch_label`` (optional in the protocol:
+    "task set 3", "top set 1, task set 2"), else "epoch NAME"."""
+    own = getattr(task, "epoch_label", None)
+    return own(epoch) if own is not None else f"epoch {task.epoch_name(epoch)}"
+
+
 class TreeMazeTask:
     """A base for tasks in the T-junction mazes: trial length, trials per epoch, headings."""
 

@@ -630,7 +630,8 @@ def plot_stability(result: dict, path: str | Path) -> Path:
             ax.plot([lo, hi], [yy + 0.3, yy + 0.3], color="black", lw=1)
             ax.plot([r["chance"]], [yy + 0.3], "k|", ms=5)
     ax.axvline(rule["stable_fraction"], color="black", ls="--", lw=1)
-    ax.set_yticks(y, [f"set {r['set']}" for r in sets])
+    ax.set_yticks(y, [r.get("label", f"set {r['set']}") for r in sets],  # no label: older record
+                  fontsize=7 if len(sets) > 16 else 8)
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
     ax.set_xlabel(f"share of {n} trials reaching each goal (whisker: 95% interval of the "

@@ -166,6 +166,7 @@ def test_stability_on_a_real_run(runs, tmp_path):
             f"a set ({held} sets)") in r.stdout
     assert [stable_target(n) for n in (4, 8, 16)] == [3, 6, 12]
     assert len(res["sets"]) == 12 and res["trials"] == 3
+    assert [s["label"] for s in res["sets"][:2]] == ["task set 0", "task set 1"]  # the task's
     assert all(sum(s["counts"].values()) == 3 for s in res["sets"])
     assert res["rule"] == {"trials": 10, "stable_fraction": 0.7}
     assert res["fitness"]["trials_per_set"] == 2 and res["fitness"]["sd"] >= 0

@@ -13,6 +13,7 @@ from evolve.config import load_config
 from evolve.evaluate import EVOLVE, Evaluator, trial_table
 from evolve.pool import SerialPool
 from evolve.run import Run, RunError, resolve_lower
+from evolve.tasks import epoch_label
 from khepera_mj.maze import build_layout
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -232,6 +233,7 @@ def test_the_third_level_selects_both_sets_per_epoch():
     select = task.controller_args(np.arange(4))["select"]
     assert select["gamma_top0_sets"].tolist() == [0, 0, 1, 1]
     assert select["gamma_task0_sets"].tolist() == [0, 1, 0, 1]
+    assert epoch_label(task, 2) == "top set 1, task set 0"  # as the records and figures say
 
 
 def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tmp_path):

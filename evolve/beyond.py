@@ -288,8 +288,8 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
         rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
         fitness = tomllib.loads((run / "config.toml").read_text()).get("fitness", {})
         if fitness.get("top_sets"):
-            split = top_level_split(p, fitness["task_sets"])
-            rows[s]["top_level_split"] = split if split is not None else 0.0
+            # None where no top set holds two stable combinations: no division to measure
+            rows[s]["top_level_split"] = top_level_split(p, fitness["task_sets"])
     return rows
 
 
@@ -397,8 +397,13 @@ def format_summary(summary: dict) -> str:
                      f"{_seeds(r)})")
     for folder, by_g in summary.get("goals", {}).items():
         for g, r in by_g.items():
-            split = (f", top level choosing the first two turns {fmt_range(r['top_level_split'])}"
-                     if "top_level_split" in r else "")
+            split = ""
+            if "top_level_split" in r:
+                t = r["top_level_split"]
+                split = f", top level choosing the first two turns {fmt_range(t, '.0%')}"
+                if t["n"] < t["of"]:
+                    split += (f" in the {t['n']} of {t['of']} seeds with a top set of two "
+                              f"stable combinations")
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}{split} ({_seeds(r)})")
     return "\n".join(lines) or "nothing of the study is done yet"

@@ -22,7 +22,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      depth3-seedS-noiseless (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
   4. sixteen-goals seeds 1-3 on to 200
-  5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100
+  5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100; the summary
+     draws their goals seed by seed at each mark, third-level-genG.png
   6. the best retention variant (one that meets the target at 100, then the highest median
      fraction kept at scale 2, then the most median stable goals) seeds 1-5 on to 200, and
      its retention at 200
@@ -363,8 +364,23 @@ def summarize(st: Study) -> dict:
                  if (rows := _posts(st, folder, g))}
         if marks:
             summary.setdefault("goals", {})[folder] = marks
+    _third_level_figures(st, summary.get("goals", {}))
     atomic_write_text(st.out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _third_level_figures(st: Study, goals: dict) -> None:
+    """Stage 5's comparison at each mark both arms have reached on some seed: goals found and
+    stable goals, seed by seed, in OUT/third-level-genG.png."""
+    from replay.plots import plot_compare_flat  # lazy (matplotlib), as reproduce's
+    arms = [goals.get(arm, {}) for arm in THIRD_LEVEL]
+    for g in sorted(set(arms[0]) & set(arms[1]), key=int):
+        seeds = sorted(set(arms[0][g]["seeds"]) & set(arms[1][g]["seeds"]))
+        if seeds:
+            rows = [{"seed": s, **{arm: by_g[g]["seeds"][s] for arm, by_g in
+                                   zip(THIRD_LEVEL, arms)}} for s in seeds]
+            plot_compare_flat({"arms": list(THIRD_LEVEL), "runs": rows},
+                              st.out / f"third-level-gen{g}.png")
 
 
 def _map_line(r: dict) -> str:

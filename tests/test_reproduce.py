@@ -206,6 +206,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]
     assert "top_level_split" not in summary["goals"]["two-level-same-neurons"]["50"]
+    assert (out / "third-level-gen50.png").read_bytes()[:4] == b"\x89PNG"  # the two, by seed
     assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
     assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]

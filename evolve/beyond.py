@@ -342,10 +342,13 @@ def summarize(st: Study) -> dict:
     if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag(bias_sets("task")), _map_row):
         summary["scale_maps_task_bias"] = maps  # over the held bias (multiscale-held)
     dims = {}
-    for depth, tag in ((d, t) for d in (3, 4) for t, _ in BOUNDARY_NOISE):
+    # the study's maps (generation 50), and any made by hand of a controller kept at 200
+    # (``analyze boundary-dimension .../best_gen200.json --json boundary/depthD-seedS-gen200...``)
+    for depth, gen, tag in ((d, g, t) for d in (3, 4) for g in ("", "-gen200")
+                            for t, _ in BOUNDARY_NOISE):
         rows = {}
         for s in st.seeds:
-            r = read_json(st.out / "boundary" / f"depth{depth}-seed{s}{tag}.json")
+            r = read_json(st.out / "boundary" / f"depth{depth}-seed{s}{gen}{tag}.json")
             if r is not None and "error" not in r:
                 d = r["dimension"]
                 rows[s] = {"dimension": d["dimension"], "ci95": d["ci95"],
@@ -353,7 +356,7 @@ def summarize(st: Study) -> dict:
                            "smooth": r["baselines"]["smooth"]["dimension"]["dimension"],
                            "shuffled": r["baselines"]["shuffled"]["dimension"]["dimension"]}
         if rows:
-            dims[f"depth{depth}{tag}"] = {"seeds": rows, **{
+            dims[f"depth{depth}{gen}{tag}"] = {"seeds": rows, **{
                 k: stats([r[k] for r in rows.values()])
                 for k in ("dimension", "across_grids", "smooth", "shuffled")}}
     if dims:

@@ -220,8 +220,12 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     before = {p: p.read_bytes() for p in out.rglob("*.json")}
     khepera(*cmd, "--silent", timeout=900)
     assert {p: p.read_bytes() for p in out.rglob("*.json")} == before
+    # a map made by hand of a controller kept at 200 has a summary row of its own
+    made = out / "boundary" / "depth3-seed1-noiseless.json"
+    (out / "boundary" / "depth3-seed1-gen200-noiseless.json").write_bytes(made.read_bytes())
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1",
                 "--shrink", "100")
+    assert "boundary dimension, depth3-gen200-noiseless: " in r.stdout
     assert r.stdout.startswith("retention, baseline, generation 50: stable goals")
     assert re.search(r"stable sets kept at scale 1\.5 \d+% \(\d+%-\d+%\), 2 \d+%", r.stdout)
     assert re.search(r"scale map, multiscale, generation 50: sequences in the map \d", r.stdout)

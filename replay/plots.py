@@ -602,7 +602,7 @@ def plot_compare_flat(summary: dict, path: str | Path) -> Path:
 
 # ---------------------------------------------------------------------- stability
 def plot_stability(result: dict, path: str | Path) -> Path:
-    """Left: each task set's chances of reaching each goal (a bar of stacked outcomes, in the
+    """Left: each set's chances of reaching each goal (a bar of stacked outcomes, in the
     sequences' fixed colours; the 95% interval of its most frequent goal as a whisker), with the
     post-evaluation's stable fraction as a line. Right: the stable-goal count the
     post-evaluation's rule gives, drawn again and again from those chances, with the count the
@@ -637,7 +637,7 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     ax.set_xlabel(f"share of {n} trials reaching each goal (whisker: 95% interval of the "
                   f"most frequent)", fontsize=8.5)
     held = sum(r["stable_by_estimate"] for r in sets)
-    ax.set_title(f"each task set's goals: {result['stable_goals_by_estimate']} distinct goals "
+    ax.set_title(f"each set's goals: {result['stable_goals_by_estimate']} distinct goals "
                  f"held at {rule['stable_fraction']:.0%} or more ({held} sets)", fontsize=10)
     seen = sorted({lab for r in sets for lab in r["counts"] if lab != "none"})
     handles = [Patch(color=sequence_colour(lab), label=lab) for lab in seen]

@@ -375,11 +375,12 @@ def summarize(st: Study) -> dict:
 def _third_level_figures(st: Study, goals: dict) -> None:
     """Stage 5's comparison at each mark both arms have reached on some seed: goals found and
     stable goals, seed by seed, in OUT/third-level-genG.png."""
-    from replay.plots import plot_compare_flat  # lazy (matplotlib), as reproduce's
     arms = [goals.get(arm, {}) for arm in THIRD_LEVEL]
     for g in sorted(set(arms[0]) & set(arms[1]), key=int):
         seeds = sorted(set(arms[0][g]["seeds"]) & set(arms[1][g]["seeds"]))
         if seeds:
+            # lazy (matplotlib), as reproduce's: a summary with no figure to draw never loads it
+            from replay.plots import plot_compare_flat
             rows = [{"seed": s, **{arm: by_g[g]["seeds"][s] for arm, by_g in
                                    zip(THIRD_LEVEL, arms)}} for s in seeds]
             plot_compare_flat({"arms": list(THIRD_LEVEL), "runs": rows},

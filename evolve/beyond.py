@@ -263,18 +263,16 @@ def beyond(out: Path, study: Path, **options) -> dict:
 
 
 def top_level_split(post: dict, task_sets: int, turns: int = 2) -> float | None:
-    """The third level's division of work: of the top sets with at least two stable
-    combinations, the fraction whose stable combinations all share their first ``turns``
-    turns (the top level choosing them); None when no top set has two."""
-    by_top: dict[int, set] = {}
-    count: dict[int, int] = {}
+    """The third level's division of work: of the top sets whose stable combinations hold at
+    least two distinct goals, the fraction whose goals all share their first ``turns`` turns
+    (the top level choosing them); None when no top set holds two. One goal held under several
+    task sets divides nothing, so it does not count."""
+    goals: dict[int, set] = {}
     for row in post["sets"]:
         if row["stable"] and row["most_frequent"]:
-            top = row["set"] // task_sets
-            by_top.setdefault(top, set()).add(row["most_frequent"][:turns])
-            count[top] = count.get(top, 0) + 1
-    tops = [t for t in by_top if count[t] >= 2]
-    return sum(len(by_top[t]) == 1 for t in tops) / len(tops) if tops else None
+            goals.setdefault(row["set"] // task_sets, set()).add(row["most_frequent"])
+    tops = [g for g in goals.values() if len(g) >= 2]
+    return sum(len({s[:turns] for s in g}) == 1 for g in tops) / len(tops) if tops else None
 
 
 def _posts(st: Study, folder: str, generations: int) -> dict:
@@ -289,7 +287,7 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
         rows[s] = {"goals_found": p["goals_found"], "stable_goals": p["stable_goals"]}
         fitness = tomllib.loads((run / "config.toml").read_text()).get("fitness", {})
         if fitness.get("top_sets"):
-            # None where no top set holds two stable combinations: no division to measure
+            # None where no top set holds two stable goals: no division to measure
             rows[s]["top_level_split"] = top_level_split(p, fitness["task_sets"])
     return rows
 
@@ -423,7 +421,7 @@ def format_summary(summary: dict) -> str:
                 split = f", top level choosing the first two turns {fmt_range(t, '.0%')}"
                 if t["n"] < t["of"]:
                     split += (f" in the {t['n']} of {t['of']} seeds with a top set of two "
-                              f"stable combinations")
+                              f"stable goals")
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}{split} ({_seeds(r)})")
     return "\n".join(lines) or "nothing of the study is done yet"

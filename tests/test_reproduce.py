@@ -243,13 +243,16 @@ def test_the_third_level_split_by_hand():
     # a top set with one stable combination tells nothing
     assert top_level_split(post(["LRLL", None, None, "RLLL", "RLRL", None]), 3) == 1.0
     assert top_level_split(post([None] * 6), 3) is None
+    # one goal held under two task sets divides nothing (third-level seed 4 at 50)
+    assert top_level_split(post(["RLLL", "RLLL", None, "LRLL", None, None]), 3) is None
+    assert top_level_split(post(["RLLL", "RLLL", None, "LRLL", "LRRR", None]), 3) == 1.0
     # the summary counts a seed with nothing to split as no measure, not as 0%
     from evolve.beyond import _with_stats, format_summary
     rows = {1: {"goals_found": 9, "stable_goals": 2, "top_level_split": None},
             2: {"goals_found": 12, "stable_goals": 5, "top_level_split": 0.5}}
     line = format_summary({"goals": {"third-level": {"50": _with_stats(rows)}}})
     assert line.endswith("top level choosing the first two turns 50% (50%-50%) in the 1 of 2 "
-                         "seeds with a top set of two stable combinations (2 seeds)")
+                         "seeds with a top set of two stable goals (2 seeds)")
 
 
 def test_beyond_summary_gives_the_boundary_dimension_to_two_decimals():

@@ -22,8 +22,11 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      depth3-seedS-noiseless (two zooms on seed 1)
   3. sixteen goals: sixteen-goals seeds 1-5 to 50, and the same at depth 4
   4. sixteen-goals seeds 1-3 on to 200
-  5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 100; the summary
-     draws their goals seed by seed at each mark, third-level-genG.png
+  5. a third level: third-level and two-level-same-neurons, seeds 1-5 to 50, then to 100,
+     each seed's kept controller at each mark re-run ``STABILITY_TRIALS`` trials a set (the
+     stability analysis, in diagnosis/ARM-seedS-genG-stability.json: the goals a set holds
+     by 100 trials, not by the post-evaluation's 10); the summary draws their goals seed by
+     seed at each mark, third-level-genG.png
   6. the best retention variant (one that meets the target at 100, then the highest median
      fraction kept at scale 2, then the most median stable goals) seeds 1-5 on to 200, and
      its retention at 200
@@ -32,7 +35,8 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      (a seeded variant's seed S starting from sixteen-goals seed S's best at generation 50)
   9. its seed with the most stable goals at 200 on to 500
 
-``--shrink N`` divides every generation count by N (at least 1) to try the pipeline; with
+``--shrink N`` divides every generation count by N (at least 1), and stage 5's stability
+trials (at least 2), to try the pipeline; with
 ``khepera reproduce --exp2-generations`` of 100/N it finds the baseline's marks.
 """
 from __future__ import annotations
@@ -69,6 +73,7 @@ STARTS = {"multiscale-band": "multiscale", "multiscale-counter": "multiscale",
           "multiscale-held-control-frozen": "multiscale",
           "multiscale-held-control-frozen-trials4": "multiscale"}
 THIRD_LEVEL = ("third-level", "two-level-same-neurons")
+STABILITY_TRIALS = 100  # stage 5's trials a set, as analyze stability's default
 # the boundary dimension's two maps: with the run's noise, a set's unsteady trials speckle
 # the map where its sequences meet (the baseline at 50: 1.76, 1.61-1.96, its shuffled labels
 # 2.01), so the map without noise is the deterministic boundary the fractal question asks of
@@ -147,6 +152,14 @@ class Study:
         return analyse_once(kind, controller, stem.with_suffix(".png"),
                             stem.with_suffix(".json"), self.pools, self.quiet, "beyond",
                             **options)
+
+    def stability(self, folder: str, s: int, generations: int) -> dict | None:
+        """The stability analysis of a run's controller kept at a mark (None: not there yet),
+        ``STABILITY_TRIALS`` trials a set (shrunk with the generations), in
+        diagnosis/FOLDER-seedS-genG-stability.json, which the summary reads."""
+        return self.analyse("stability", self.kept(self.out / folder / f"seed{s}", generations),
+                            self.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-"
+                            f"stability", trials=max(2, STABILITY_TRIALS // self.shrink))
 
     def boundary(self, controller: Path | None, depth: int, s: int) -> None:
         """The boundary dimension of a kept controller of seed ``s`` in the depth-``depth``
@@ -244,8 +257,11 @@ def beyond(out: Path, study: Path, **options) -> dict:
     three = st.seeds[:3]
     st.evolve(st.config("sixteen-goals"), "sixteen-goals", three, 200, marks=(50,))
     # 5. a third level against two levels of as many neurons
-    for arm in THIRD_LEVEL:
-        st.evolve(st.config(arm), arm, st.seeds, 100, marks=(50,))
+    for m in (50, 100):
+        for arm in THIRD_LEVEL:
+            st.evolve(st.config(arm), arm, st.seeds, m, marks=(50,))
+            for s in st.seeds:
+                st.stability(arm, s, m)
     # 6. the best variant to 200
     best = st.best_variant()
     st.say(f"the best retention variant: {best}")
@@ -275,9 +291,21 @@ def top_level_split(post: dict, task_sets: int, turns: int = 2) -> float | None:
     return sum(len({s[:turns] for s in g}) == 1 for g in tops) / len(tops) if tops else None
 
 
+def _stability_row(r: dict) -> dict:
+    """A stability analysis's goals held by its estimate (a set at the rule's fraction of its
+    trials), the sets that hold them, the sets at 97% or more, the rule's mean stable goals
+    and an evaluation's mean fitness, drawn from the same trials."""
+    return {"held": r["stable_goals_by_estimate"],
+            "held_sets": sum(x["stable_by_estimate"] for x in r["sets"]),
+            "sets_97": sum(x["chance"] >= 0.97 for x in r["sets"]),
+            "rule_mean": r["stable_goals_mean"],
+            "fitness": r["fitness"]["mean"] if r["fitness"] else None}
+
+
 def _posts(st: Study, folder: str, generations: int) -> dict:
     """Goals found and stable goals by seed at a mark, for the seeds that reached it (and, for
-    a run with a top level, :func:`top_level_split`)."""
+    a run with a top level, :func:`top_level_split`; where a stability analysis of its kept
+    controller is in diagnosis/, :func:`_stability_row`)."""
     rows = {}
     for s in st.seeds:
         run = st.out / folder / f"seed{s}"
@@ -289,15 +317,16 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
         if fitness.get("top_sets"):
             # None where no top set holds two stable goals: no division to measure
             rows[s]["top_level_split"] = top_level_split(p, fitness["task_sets"])
+        r = read_json(st.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-stability.json")
+        if r is not None and "error" not in r:
+            rows[s].update(_stability_row(r))
     return rows
 
 
 def _with_stats(rows: dict) -> dict:
-    out = {"seeds": rows}
-    if rows:
-        keys = next(iter(rows.values())).keys()
-        out.update({k: stats([r[k] for r in rows.values()]) for k in keys})
-    return out
+    """Each key's stats over the seeds, a seed without it counting as None (n < of)."""
+    keys = dict.fromkeys(k for r in rows.values() for k in r)
+    return {"seeds": rows, **{k: stats([r.get(k) for r in rows.values()]) for k in keys}}
 
 
 def _retention_row(r: dict) -> dict:
@@ -422,6 +451,16 @@ def format_summary(summary: dict) -> str:
                 if t["n"] < t["of"]:
                     split += (f" in the {t['n']} of {t['of']} seeds with a top set of two "
                               f"stable goals")
+            held = ""
+            if "held" in r:
+                h = r["held"]
+                held = (f"; by its stability trials, held {fmt_range(h)} in "
+                        f"{fmt_range(r['held_sets'])} sets, sets at 97% or more "
+                        f"{fmt_range(r['sets_97'])}, the rule's mean "
+                        f"{fmt_range(r['rule_mean'], '.2f')}, fitness "
+                        f"{fmt_range(r['fitness'], '.1f')}")
+                if h["n"] < h["of"]:
+                    held += f" ({h['n']} of {h['of']} seeds)"
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
-                         f"{fmt_range(r['stable_goals'])}{split} ({_seeds(r)})")
+                         f"{fmt_range(r['stable_goals'])}{split}{held} ({_seeds(r)})")
     return "\n".join(lines) or "nothing of the study is done yet"

@@ -206,6 +206,11 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert {"sixteen-goals", "third-level", "two-level-same-neurons"} <= set(summary["goals"])
     assert "top_level_split" in summary["goals"]["third-level"]["50"]
     assert "top_level_split" not in summary["goals"]["two-level-same-neurons"]["50"]
+    # stage 5's stability of each arm's kept controllers (2 trials a set at --shrink 100)
+    for arm in ("third-level", "two-level-same-neurons"):
+        r = json.loads((out / "diagnosis" / f"{arm}-seed1-gen100-stability.json").read_text())
+        assert r["trials"] == 2 and len(r["sets"]) == 16
+        assert summary["goals"][arm]["100"]["held"]["n"] == 1
     assert (out / "third-level-gen50.png").read_bytes()[:4] == b"\x89PNG"  # the two, by seed
     assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
@@ -230,6 +235,15 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert re.search(r"stable sets kept at scale 1\.5 \d+% \(\d+%-\d+%\), 2 \d+%", r.stdout)
     assert re.search(r"scale map, multiscale, generation 50: sequences in the map \d", r.stdout)
     assert "(1 seed)" in r.stdout and "seeds)" not in r.stdout
+    assert re.search(r"third-level, generation 50: found .*; by its stability trials, held \d",
+                     r.stdout)
+
+
+def test_a_summary_row_counts_a_seed_without_a_stability_analysis_as_missing():
+    from evolve.beyond import _with_stats
+    r = _with_stats({1: {"stable_goals": 8, "held": 7}, 2: {"stable_goals": 1}})
+    assert r["stable_goals"] == {"median": 4.5, "min": 1, "max": 8, "n": 2, "of": 2}
+    assert r["held"] == {"median": 7, "min": 7, "max": 7, "n": 1, "of": 2}
 
 
 def test_the_third_level_split_by_hand():

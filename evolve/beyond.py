@@ -323,6 +323,19 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
     return rows
 
 
+def _marks(st: Study, folder: str) -> list[int]:
+    """The study's marks, and at full scale (no ``--shrink``, where a file's generation is its
+    mark) every other generation a run of ``folder`` was post-evaluated at by hand
+    (``khepera evolve --post-eval-only`` on a run whole there: sixteen-goals seed 1's
+    260-450)."""
+    marks = {50, 100, 200, 500}
+    if st.shrink == 1:
+        names = (p.stem.removeprefix("post_eval_gen")
+                 for p in (st.out / folder).glob("seed*/post_eval_gen*.json"))
+        marks |= {int(n) for n in names if n.isdigit()}
+    return sorted(marks)
+
+
 def _with_stats(rows: dict) -> dict:
     """Each key's stats over the seeds, a seed without it counting as None (n < of)."""
     keys = dict.fromkeys(k for r in rows.values() for k in r)
@@ -390,7 +403,7 @@ def summarize(st: Study) -> dict:
         summary["boundary_dimension"] = dims
     for folder in ("sixteen-goals", *(f"sixteen-goals-{v}" for v in VARIANTS), *THIRD_LEVEL,
                    *VARIANTS):
-        marks = {str(g): _with_stats(rows) for g in (50, 100, 200, 500)
+        marks = {str(g): _with_stats(rows) for g in _marks(st, folder)
                  if (rows := _posts(st, folder, g))}
         if marks:
             summary.setdefault("goals", {})[folder] = marks

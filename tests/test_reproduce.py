@@ -237,6 +237,9 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert "(1 seed)" in r.stdout and "seeds)" not in r.stdout
     assert re.search(r"third-level, generation 50: found .*; by its stability trials, held \d",
                      r.stdout)
+    # unshrunk, a generation a run was post-evaluated at is its own mark (here 1)
+    r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1")
+    assert "sixteen-goals, generation 1: found" in r.stdout
 
 
 def test_a_summary_row_counts_a_seed_without_a_stability_analysis_as_missing():

@@ -473,7 +473,7 @@ def format_summary(summary: dict) -> str:
                         f"{fmt_range(r['rule_mean'], '.2f')}, fitness "
                         f"{fmt_range(r['fitness'], '.1f')}")
                 if h["n"] < h["of"]:
-                    held += f" ({h['n']} of {h['of']} seeds)"
+                    held += f", from {h['n']} of the {h['of']} seeds"
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}{split}{held} ({_seeds(r)})")
     return "\n".join(lines) or "nothing of the study is done yet"

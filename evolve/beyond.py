@@ -158,8 +158,12 @@ class Study:
         ``STABILITY_TRIALS`` trials a set (shrunk with the generations), in
         diagnosis/FOLDER-seedS-genG-stability.json, which the summary reads."""
         return self.analyse("stability", self.kept(self.out / folder / f"seed{s}", generations),
-                            self.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-"
-                            f"stability", trials=max(2, STABILITY_TRIALS // self.shrink))
+                            self.stability_stem(folder, s, generations),
+                            trials=max(2, STABILITY_TRIALS // self.shrink))
+
+    def stability_stem(self, folder: str, s: int, generations: int) -> Path:
+        """Where :meth:`stability` writes (STEM.json, STEM.png) and the summary reads."""
+        return self.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-stability"
 
     def boundary(self, controller: Path | None, depth: int, s: int) -> None:
         """The boundary dimension of a kept controller of seed ``s`` in the depth-``depth``
@@ -317,7 +321,7 @@ def _posts(st: Study, folder: str, generations: int) -> dict:
         if fitness.get("top_sets"):
             # None where no top set holds two stable goals: no division to measure
             rows[s]["top_level_split"] = top_level_split(p, fitness["task_sets"])
-        r = read_json(st.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-stability.json")
+        r = read_json(st.stability_stem(folder, s, generations).with_suffix(".json"))
         if r is not None and "error" not in r:
             rows[s].update(_stability_row(r))
     return rows

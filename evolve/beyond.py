@@ -54,7 +54,7 @@ from evolve.analysis import plane_tag
 from evolve.config import dumps_config, load_config
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
-from evolve.run import RunError
+from evolve.run import RunError, checkpoint_generation, is_run_folder
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
 VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "multiscale-band",
@@ -412,8 +412,20 @@ def summarize(st: Study) -> dict:
         if marks:
             summary.setdefault("goals", {})[folder] = marks
     _third_level_figures(st, summary.get("goals", {}))
+    if runs := _runs(st):
+        summary["runs"] = runs
     atomic_write_text(st.out / "summary.json", json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _runs(st: Study) -> dict:
+    """The generations each run folder's checkpoint holds, by folder and seed: where every run
+    of the study stands, between its marks too (what ``khepera beyond`` carries on next)."""
+    runs: dict = {}
+    for run in sorted(st.out.glob("*/seed*"), key=lambda p: (p.parent.name, p.name[4:].zfill(9))):
+        if run.name[4:].isdigit() and is_run_folder(run):
+            runs.setdefault(run.parent.name, {})[run.name[4:]] = checkpoint_generation(run)
+    return runs
 
 
 def _third_level_figures(st: Study, goals: dict) -> None:
@@ -440,6 +452,19 @@ def _map_line(r: dict) -> str:
 def _seeds(r: dict) -> str:
     n = len(r["seeds"])
     return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
+def _seed_list(seeds: list[str]) -> str:
+    """'seed 3', 'seeds 1, 2', 'seeds 1-5', 'seeds 1, 3-5'."""
+    ns, spans = sorted(map(int, seeds)), []
+    for n in ns:
+        if spans and n == spans[-1][1] + 1:
+            spans[-1][1] = n
+        else:
+            spans.append([n, n])
+    text = ", ".join(f"{a}-{b}" if b > a + 1 else ", ".join(map(str, range(a, b + 1)))
+                     for a, b in spans)
+    return f"seed{'s' * (len(ns) > 1)} {text}"
 
 
 def format_summary(summary: dict) -> str:
@@ -480,4 +505,10 @@ def format_summary(summary: dict) -> str:
                     held += f", from {h['n']} of the {h['of']} seeds"
             lines.append(f"{folder}, generation {g}: found {fmt_range(r['goals_found'])}, stable "
                          f"{fmt_range(r['stable_goals'])}{split}{held} ({_seeds(r)})")
+    for folder, by_seed in summary.get("runs", {}).items():
+        at: dict = {}
+        for s, g in by_seed.items():
+            at.setdefault(g, []).append(s)
+        lines.append(f"runs, {folder}, generations evolved: " + ", ".join(
+            f"{g} ({_seed_list(seeds)})" for g, seeds in sorted(at.items(), reverse=True)))
     return "\n".join(lines) or "nothing of the study is done yet"

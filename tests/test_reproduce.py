@@ -237,6 +237,13 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     assert "(1 seed)" in r.stdout and "seeds)" not in r.stdout
     assert re.search(r"third-level, generation 50: found .*; by its stability trials, held \d",
                      r.stdout)
+    # where every run stands, by its checkpoint: the best sixteen-goal seed went on to 500 / 100
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["runs"]) == (set(summary["retention"]) - {"baseline"}) | {
+        "sixteen-goals", best[0], "third-level", "two-level-same-neurons"}
+    assert summary["runs"]["sixteen-goals"] == {"1": 5} and summary["runs"]["third-level"] == {
+        "1": 1}
+    assert "runs, sixteen-goals, generations evolved: 5 (seed 1)\n" in r.stdout
     # unshrunk, a generation a run was post-evaluated at is its own mark (here 1)
     r = khepera("beyond", "--summary", "--study", study, "--out", out, "--seeds", "1")
     assert "sixteen-goals, generation 1: found" in r.stdout
@@ -247,6 +254,13 @@ def test_a_summary_row_counts_a_seed_without_a_stability_analysis_as_missing():
     r = _with_stats({1: {"stable_goals": 8, "held": 7}, 2: {"stable_goals": 1}})
     assert r["stable_goals"] == {"median": 4.5, "min": 1, "max": 8, "n": 2, "of": 2}
     assert r["held"] == {"median": 7, "min": 7, "max": 7, "n": 1, "of": 2}
+
+
+def test_a_runs_line_names_its_seeds_in_spans():
+    from evolve.beyond import _seed_list
+    assert [_seed_list(s) for s in (["3"], ["2", "1"], ["1", "2", "3", "4", "5"],
+                                    ["5", "1", "3", "4"], ["1", "3", "4"])] == [
+        "seed 3", "seeds 1, 2", "seeds 1-5", "seeds 1, 3-5", "seeds 1, 3, 4"]
 
 
 def test_the_third_level_split_by_hand():

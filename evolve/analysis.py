@@ -409,11 +409,21 @@ def fitness_draws(task, goal: np.ndarray, n_trials: int, draws: int,
             "quantiles": {q: float(np.quantile(fit, float(q))) for q in ("0.05", "0.5", "0.95")}}
 
 
-def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
+def stability_summary(results: dict, stable: int | None = None, seeds: int = 3) -> dict:
     """Per run (``results``: key -> ``analyze stability``'s result), the stable goals held by a
     set at the rule's fraction by the estimate, and the chance that the post-evaluation's rule
-    counts at least ``stable``; and the chance that at least ``seeds`` of the runs do so
-    (independent runs: the Poisson-binomial tail)."""
+    counts at least ``stable`` (default the runs' :func:`stable_target`: 6 in the eight-goal
+    maze, 12 in the sixteen-goal one); and the chance that at least ``seeds`` of the runs do
+    so (independent runs: the Poisson-binomial tail)."""
+    if stable is None:
+        # a record made before it stored its target: its goals are its count's chances less one
+        targets = {r.get("stable_target", stable_target(len(r["stable_goals_at_least"]) - 1))
+                   for r in results.values()}
+        if len(targets) > 1:
+            raise RunError(f"these runs are measured against {' and '.join(map(str, sorted(targets)))} "
+                           f"stable goals (mazes of different sizes): their own files are written; "
+                           f"for the chance over runs, give runs of one maze")
+        stable = targets.pop()
     per = {str(k): {"stable_goals_by_estimate": r["stable_goals_by_estimate"],
                     "stable_goals_mean": r["stable_goals_mean"],
                     f"chance_at_least_{stable}": r["stable_goals_at_least"].get(str(stable), 0.0),
@@ -426,7 +436,8 @@ def stability_summary(results: dict, stable: int = 6, seeds: int = 3) -> dict:
     for r in per.values():
         p = r[f"chance_at_least_{stable}"]
         dist = np.convolve(dist, [1 - p, p])
-    return {"runs": per, f"expected_runs_with_{stable}": float(sum(
+    return {"runs": per, "stable_target": stable, "runs_target": seeds,
+            f"expected_runs_with_{stable}": float(sum(
                 r[f"chance_at_least_{stable}"] for r in per.values())),
             f"chance_{seeds}_or_more_runs_with_{stable}": float(dist[seeds:].sum()),
             "stable_goals_by_estimate": {"median": statistics.median(est), "min": min(est),

@@ -181,6 +181,8 @@ def test_stability_on_a_real_run(runs, tmp_path):
     # several runs: each its own files, and the chance that 3 of them count 6 (2 runs: none)
     r = khepera("analyze", "stability", e, e, "--trials", 2, "--workers", 1, "--quiet", "--force")
     assert (e / "stability.json").exists() and (e / "stability.png").exists()
+    # (the same run twice is one run)
+    assert r.stdout.splitlines()[-1].startswith("1 run: >= 6 stable goals expected in ")
     assert r.stdout.splitlines()[-1].endswith("in at least 3 with chance 0.00")
     r = khepera("analyze", "stability", e, e, "--json", js, check=False)
     assert r.returncode == 2 and "leave out --out, --json" in r.stderr
@@ -195,6 +197,29 @@ def test_stability_on_a_real_run(runs, tmp_path):
     assert (e / "stability-motor-noise-on.png").exists()
     r = khepera("analyze", "task-phase", e, "--motor-noise", "on", check=False)
     assert r.returncode == 2 and "--motor-noise is for stability" in r.stderr
+
+
+def test_the_chance_over_runs_is_of_their_own_target():
+    """Real records: the committed stability analyses of the sixteen-goal runs at generation
+    50 (which store their target) and of the study's eight-goal runs (made before they did)."""
+    from pathlib import Path
+    from evolve.analysis import stability_summary
+    from evolve.run import RunError
+    root = Path(__file__).resolve().parent.parent / "results"
+    sixteen = {s: json.loads((root / "beyond" / "diagnosis" /
+                              f"sixteen-goals-seed{s}-gen50-stability.json").read_text())
+               for s in range(1, 6)}
+    eight = {s: json.loads((root / "study" / "stability" / f"seed{s}.json").read_text())
+             for s in range(1, 6)}
+    assert all("stable_target" not in r for r in eight.values())
+    for runs, target in ((sixteen, 12), (eight, 6)):
+        st = stability_summary(runs)
+        assert st["stable_target"] == target and st["runs_target"] == 3
+        p = [runs[s]["stable_goals_at_least"][str(target)] for s in runs]
+        assert abs(st[f"expected_runs_with_{target}"] - sum(p)) < 1e-12
+        assert 0 <= st[f"chance_3_or_more_runs_with_{target}"] <= 1
+    with pytest.raises(RunError, match="against 6 and 12 stable goals.*give runs of one maze"):
+        stability_summary({1: eight[1], 2: sixteen[1]})
 
 
 def test_compare_flat_evolves_the_flat_counterparts(runs, tmp_path):

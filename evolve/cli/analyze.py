@@ -66,7 +66,8 @@ def _motor_noise(args) -> bool | None:
 
 def _stability_of_runs(args) -> int:
     """``analyze stability`` of several runs, each to its own default files, and the chance
-    that the post-evaluation's rule counts at least 6 stable goals in at least 3 of them."""
+    that the post-evaluation's rule counts at least the runs' target (6 of 8 goals, 12 of 16)
+    in at least 3 of them."""
     if args.out or args.json or args.generation is not None:
         raise UsageError("stability of several runs writes each run's own stability.png and "
                          ".json: leave out --out, --json and --generation, or give one run")
@@ -79,9 +80,10 @@ def _stability_of_runs(args) -> int:
                 motor_noise=_motor_noise(args))
             say(args, f"{run}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     st = analysis.stability_summary(results)
-    say(args, f"{len(results)} runs: >= 6 stable goals expected in "
-              f"{st['expected_runs_with_6']:.2f} of them; in at least 3 with chance "
-              f"{st['chance_3_or_more_runs_with_6']:.2f}")
+    n, k = st["stable_target"], st["runs_target"]
+    say(args, f"{len(results)} run{'s' * (len(results) != 1)}: >= {n} stable goals expected in "
+              f"{st[f'expected_runs_with_{n}']:.2f} of them; in at least {k} with chance "
+              f"{st[f'chance_{k}_or_more_runs_with_{n}']:.2f}")
     return 0
 
 

@@ -172,8 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--zoom zooms (RUN_DIR/boundary_dimension.png and .json)")
     a.add_argument("run", metavar="RUN_DIR", nargs="+",
                    help="a run folder (compare-flat: one or more hierarchical eight-goal runs; "
-                        "stability: one or more eight-goal runs, and the chance that at least 3 "
-                        "count 6 stable goals)")
+                        "stability: one or more runs, and the chance that at least 3 count three "
+                        "quarters of their maze's goals stable, 6 of 8 or 12 of 16)")
     a.add_argument("--grid", type=POSITIVE, default=21, help="cells per side (default 21)")
     a.add_argument("--range",
                    help="task-phase, scale-map, boundary-dimension: the map's range LO,HI "

@@ -420,9 +420,10 @@ def stability_summary(results: dict, stable: int | None = None, seeds: int = 3) 
         targets = {r.get("stable_target", stable_target(len(r["stable_goals_at_least"]) - 1))
                    for r in results.values()}
         if len(targets) > 1:
-            raise RunError(f"these runs are measured against {' and '.join(map(str, sorted(targets)))} "
-                           f"stable goals (mazes of different sizes): their own files are written; "
-                           f"for the chance over runs, give runs of one maze")
+            both = " and ".join(map(str, sorted(targets)))
+            raise RunError(f"these runs are measured against {both} stable goals (mazes of "
+                           f"different sizes): their own files are written; for the chance "
+                           f"over runs, give runs of one maze")
         stable = targets.pop()
     per = {str(k): {"stable_goals_by_estimate": r["stable_goals_by_estimate"],
                     "stable_goals_mean": r["stable_goals_mean"],

@@ -422,9 +422,9 @@ def _runs(st: Study) -> dict:
     """The generations each run folder's checkpoint holds, by folder and seed: where every run
     of the study stands, between its marks too (what ``khepera beyond`` carries on next)."""
     runs: dict = {}
-    for run in sorted(st.out.glob("*/seed*"), key=lambda p: (p.parent.name, p.name[4:].zfill(9))):
-        if run.name[4:].isdigit() and is_run_folder(run):
-            runs.setdefault(run.parent.name, {})[run.name[4:]] = checkpoint_generation(run)
+    found = [p for p in st.out.glob("*/seed*") if p.name[4:].isdigit() and is_run_folder(p)]
+    for run in sorted(found, key=lambda p: (p.parent.name, int(p.name[4:]))):
+        runs.setdefault(run.parent.name, {})[run.name[4:]] = checkpoint_generation(run)
     return runs
 
 

@@ -178,7 +178,7 @@ def test_stability_on_a_real_run(runs, tmp_path):
     for s in res["sets"]:  # the chance and interval of each set's most frequent goal
         lo, hi = s["interval"]
         assert 0 <= lo <= s["chance"] <= hi <= 1
-    # several runs: each its own files, and the chance that 3 of them count 6 (2 runs: none)
+    # several runs: each its own files, and the chance that 3 of them count 6 (one here: none)
     r = khepera("analyze", "stability", e, e, "--trials", 2, "--workers", 1, "--quiet", "--force")
     assert (e / "stability.json").exists() and (e / "stability.png").exists()
     # (the same run twice is one run)

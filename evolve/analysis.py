@@ -416,8 +416,8 @@ def stability_summary(results: dict, stable: int | None = None, seeds: int = 3) 
     maze, 12 in the sixteen-goal one); and the chance that at least ``seeds`` of the runs do
     so (independent runs: the Poisson-binomial tail)."""
     if stable is None:
-        # a record made before it stored its target: its goals are its count's chances less one
-        targets = {r.get("stable_target", stable_target(len(r["stable_goals_at_least"]) - 1))
+        # a record made before it stored its target gets it as the analysis makes it
+        targets = {r.get("stable_target", stable_target(len(r["labels"])))
                    for r in results.values()}
         if len(targets) > 1:
             both = " and ".join(map(str, sorted(targets)))

@@ -284,11 +284,6 @@ def run_info(cfg, config_toml: str, lower_json: str | None, n_bits: int, name: s
             "python": v["python"], "numpy": np.__version__, "schema": SCHEMA_VERSION}
 
 
-def find_runs(root: str | os.PathLike) -> list[Path]:
-    """The run folders (those with a run.sqlite) in ``root`` and below it, sorted."""
-    return sorted(p.parent for p in Path(root).rglob(DATABASE) if p.is_file())
-
-
 def table_rows(path: str | os.PathLike) -> dict[str, list[tuple]]:
     """Every row of every table, in key order: two runs' databases compare with ``==``."""
     con = _connect_readonly(Path(path))

@@ -27,7 +27,6 @@ lower level for all of experiment 2.
 """
 from __future__ import annotations
 
-import csv
 import json
 import statistics
 import sys
@@ -38,7 +37,7 @@ from khepera_mj.files import atomic_write_bytes, atomic_write_text
 from evolve import analysis, boundary
 from evolve.config import load_config
 from evolve.pool import pool_factory
-from evolve.run import Run, resolve_lower
+from evolve.run import Run, read_history, resolve_lower
 
 
 def evolve_marks(experiment, out: Path, generations: int, seed: int, pools, quiet: bool,
@@ -84,7 +83,7 @@ def _choose_lower(runs: list[Path]) -> Path:
 def _first_generation_turning(run: Path) -> int | None:
     """First generation whose best individual turned correctly in all its trials of both epochs
     without touching a wall (from history.csv)."""
-    for r in _history(run):
+    for r in read_history(run):
         if float(r["best_left_turns"]) == 1 and float(r["best_right_turns"]) == 1 \
                 and int(r["best_collisions"]) == 0:
             return int(r["generation"])
@@ -146,11 +145,6 @@ def reproduce(out: Path, seeds: int = 5, pools=None, exp1_generations: int = 100
     return summarize(out, seeds)
 
 
-def _history(run: Path) -> list[dict]:
-    path = run / "history.csv"
-    return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
-
-
 def read_json(path: Path):
     return json.loads(path.read_text()) if path.exists() else None
 
@@ -170,7 +164,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
     exp1 = {}
     for s in seed_list:
         run = out / "exp1" / f"seed{s}"
-        hist, post = _history(run), read_json(run / "post_eval.json")
+        hist, post = read_history(run), read_json(run / "post_eval.json")
         if not hist:
             continue
         exp1[s] = {"generations": len(hist), "first_generation_turning":
@@ -200,7 +194,7 @@ def summarize(out: Path, seeds: int = 5) -> dict:
             per_seed, posts, where = {}, [], {}  # where: each seed's numbers, or its progress
             for s in seed_list:
                 run = out / stage / f"seed{s}"
-                post, hist = read_json(run / f"post_eval_gen{g}.json"), _history(run)
+                post, hist = read_json(run / f"post_eval_gen{g}.json"), read_history(run)
                 if post is None or len(hist) < g:
                     where[str(s)] = {"generations": len(hist)}
                     continue
@@ -314,7 +308,7 @@ def _arms_under_way(out: Path, seed_list: list[int]) -> dict:
             if (post := read_json(run / "post_eval.json")) is not None:
                 arms[arm] = {"goals_found": post["goals_found"],
                              "stable_goals": post["stable_goals"]}
-            elif hist := _history(run):
+            elif hist := read_history(run):
                 arms[arm] = {"generations": len(hist)}
         if arms:
             partial[str(s)] = arms

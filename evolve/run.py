@@ -76,6 +76,46 @@ def is_run_folder(path: Path) -> bool:
     return (path / "config.toml").exists() or (path / CHECKPOINT).exists()
 
 
+def find_run_folders(root: str | Path) -> list[Path]:
+    """The run folders in ``root`` and below it, sorted: those with a run.sqlite, or with a
+    checkpoint (a run's small records as git keeps them, without the database)."""
+    return sorted({p.parent for name in (DATABASE, CHECKPOINT) for p in Path(root).rglob(name)
+                   if p.is_file()})
+
+
+def read_history(folder: str | Path) -> list[dict]:
+    """history.csv's rows (strings, by column), none without the file."""
+    path = Path(folder) / "history.csv"
+    return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
+
+
+def run_summary(folder: str | Path) -> dict:
+    """What ``khepera runs`` lists of a run folder: the generations its checkpoint holds (rows
+    past it are a kill's leftovers, which a resume deletes), the last best fitness among them
+    and the post-evaluation, with the run's settings. Read from its run.sqlite, or where there
+    is none (a run's records as git keeps them), from config.toml, history.csv and
+    post_eval.json."""
+    folder = Path(folder)
+    upto = checkpoint_generation(folder)
+    if (folder / DATABASE).exists():
+        db = RunDatabase(folder / DATABASE, readonly=True)
+        try:
+            return db.summary(upto)
+        finally:
+            db.close()
+    cfg = read_run_config(folder)
+    rows = [r for r in read_history(folder) if int(r["generation"]) < upto]
+    path = folder / "post_eval.json"
+    try:
+        post = json.loads(path.read_text()) if path.exists() else None
+    except ValueError:
+        raise RunError(f"{path}: not JSON") from None
+    return {"experiment": cfg.experiment.name, "seed": cfg.ga.seed,
+            "generations": cfg.ga.generations, "done": len(rows),
+            "best": float(rows[-1]["best"]) if rows else None,
+            "post_generation": None if post is None else post.get("generation"), "post": post}
+
+
 def read_run_config(folder: str | Path) -> Config:
     """The settings a run folder was made with (its ``config.toml``)."""
     path = Path(folder) / "config.toml"

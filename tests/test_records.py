@@ -5,6 +5,7 @@ larger than the scene's own buffer, epochs named as the paper names them."""
 import csv
 import json
 import os
+import shutil
 import sqlite3
 import stat
 from pathlib import Path
@@ -129,6 +130,10 @@ def test_runs_lists_the_run_folders(tmp_path):
     assert torn.split()[3] == "1/3" and torn.split()[-1] == "resumable"
     assert "finished" in khepera("runs", root / "done").stdout  # a run folder itself
     assert "no run folders" in khepera("runs", root / "not-a-run").stdout
+    # a run's small records as git keeps them (results/), without run.sqlite: listed the same
+    kept = tmp_path / "kept" / "done"
+    shutil.copytree(root / "done", kept, ignore=shutil.ignore_patterns("run.sqlite", "episodes"))
+    assert khepera("runs", kept.parent).stdout.split()[7:] == done
 
 
 def test_every_output_respects_the_umask(tmp_path):

@@ -18,10 +18,10 @@ from evolve import beyond as beyond_mod
 from evolve import config as config_mod
 from evolve.cli.common import UsageError, check_out, say
 from evolve.pool import check_memory, make_pool, pool_factory, worker_memory_mb
-from evolve.records import RecordsError, RunDatabase, find_runs
+from evolve.records import RecordsError
 from evolve.reproduce import format_summary, reproduce, summarize
-from evolve.run import Run, RunError, checkpoint_generation, is_run_folder, read_run_config, \
-    resolve_lower, run_name
+from evolve.run import Run, RunError, find_run_folders, is_run_folder, read_run_config, \
+    resolve_lower, run_name, run_summary
 
 
 def cmd_maze(args) -> int:
@@ -199,16 +199,12 @@ def cmd_runs(args) -> int:
         raise UsageError(f"{root}: no such folder; give a folder that holds run folders "
                          f"(default runs)")
     table = [("RUN", "EXPERIMENT", "SEED", "GENERATIONS", "BEST", "POST-EVALUATION", "STATE")]
-    for folder in find_runs(root):
+    for folder in find_run_folders(root):
         name = str(folder.relative_to(root)) if folder != root else str(root)
         try:
-            upto = checkpoint_generation(folder)
-            db = RunDatabase(folder / "run.sqlite", readonly=True)
-            try:
-                s = db.summary(upto)
-            finally:
-                db.close()
-        except (RecordsError, RunError, sqlite3.Error) as e:  # one bad folder, not the list
+            s = run_summary(folder)
+        except (RecordsError, RunError, sqlite3.Error, OSError, KeyError,
+                ValueError) as e:  # one bad folder, not the list
             table.append((name, "?", "?", "?", "?", f"unreadable ({type(e).__name__})", "?"))
             continue
         table.append((name, s.get("experiment") or "?", str(s.get("seed")),
@@ -217,7 +213,7 @@ def cmd_runs(args) -> int:
                       _post_words(s), "finished" if s["done"] >= (s.get("generations") or 0)
                       else "resumable"))
     if len(table) == 1:
-        say(args, f"no run folders (with run.sqlite) under {root}")
+        say(args, f"no run folders (with a run.sqlite or checkpoint) under {root}")
         return 0
     widths = [max(len(row[k]) for row in table) for k in range(len(table[0]))]
     say(args, *("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in table))

@@ -54,7 +54,7 @@ from evolve.analysis import plane_tag
 from evolve.config import dumps_config, load_config
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
-from evolve.run import RunError, checkpoint_generation, find_run_folders
+from evolve.run import RunError, checkpoint_generation, is_run_folder
 
 TARGET_KEPT, TARGET_STABLE = 0.8, 6  # BEYOND.md's retention target, at corridor scale 2
 VARIANTS = ("multiscale", "multiscale-from-baseline", "multiscale-credit", "multiscale-band",
@@ -422,8 +422,7 @@ def _runs(st: Study) -> dict:
     """The generations each run folder's checkpoint holds, by folder and seed: where every run
     of the study stands, between its marks too (what ``khepera beyond`` carries on next)."""
     runs: dict = {}
-    found = [p for p in find_run_folders(st.out) if p.parent.parent == st.out
-             and p.name.startswith("seed") and p.name[4:].isdigit()]
+    found = [p for p in st.out.glob("*/seed*") if p.name[4:].isdigit() and is_run_folder(p)]
     for run in sorted(found, key=lambda p: (p.parent.name, int(p.name[4:]))):
         runs.setdefault(run.parent.name, {})[run.name[4:]] = checkpoint_generation(run)
     return runs

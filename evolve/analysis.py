@@ -519,8 +519,8 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             progress: str | None = None, generation: int | None = None,
             individual: int | None = None, force: bool = False,
             motor_noise: bool | None = None, scale: float | None = None,
-            plane: str | None = None, task_set: int | None = None
-            ) -> tuple[dict, str, list[Path]]:
+            plane: str | None = None, task_set: int | None = None,
+            original_maze: bool = False) -> tuple[dict, str, list[Path]]:
     """One of the paper's analyses on a run folder (or a controller JSON with its config
     beside it): the sweep, its figure and its numbers. ``generation`` (and ``individual``,
     default its fittest): a past individual of the run, from its ``run.sqlite``.
@@ -534,7 +534,11 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
     its files named ``-PLANE`` (``-task-bias`` for task_bias_sets); ``span`` defaults to
     [-10, 10] over gamma_task(0), Figure 5's, and to the genome's range over another set.
     ``task_set`` (the same maps): the row the controller's other sets take (default 0), its
-    files named ``-setK``."""
+    files named ``-setK``. ``original_maze`` (retention of a run trained on several corridor
+    scales): its stable sets and stable goals from a post-evaluation in the run's maze alone,
+    as a run of one maze has them, not from its own post-evaluation, whose trials alternate the
+    scales (a set stable there already reaches its goal at scale 2, and a goal held at scale 1
+    only is not counted); files named ``-original-maze``."""
     trials = trials or TRIALS.get(name, 5)
     controller, cfg, folder = load_run(run_dir, generation, individual)
     base = folder or Path(run_dir).parent
@@ -561,6 +565,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                            f"0-{n_sets - 1}")
         tag += plane_tag(plane) + (f"-set{task_set}" if task_set else "")
         span = span or plane_span(cfg, plane)
+    if original_maze:
+        if name != "retention":
+            raise ValueError(f"original_maze is for retention, not {name}")
+        if len(getattr(cfg.fitness, "scales", ())) < 2:
+            raise RunError(f"{run_dir}: --original-maze is for a run trained on several "
+                           f"corridor scales (fitness.scales); this one has one maze: leave it "
+                           f"out")
+        cfg = cfg.replace(fitness={"scales": [1.0], "partial_credit": 0.0})
+        tag += "-original-maze"
     evolved_noise = cfg.sim.motor_noise
     if motor_noise is not None:
         if name != "stability":
@@ -621,7 +634,7 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                       f"a set) {result['fitness']['mean']:.2f} ± {result['fitness']['sd']:.2f}"))
     else:
         post = base / "post_eval.json"
-        if generation is not None:  # a past individual: its own post-evaluation
+        if generation is not None or original_maze:  # its own post-evaluation, in cfg's maze
             post_sets = post_evaluate(cfg, controller, lower)["sets"]
         else:
             own = _own_post_eval(base, controller)
@@ -631,13 +644,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
             post, post_sets = own
         sets = [s["set"] for s in post_sets if s["stable"]]
         if not sets:
-            raise RunError(f"{post if generation is None else run_dir}: the controller has no "
-                           f"stable task set to test")
+            where = post if generation is None and not original_maze else run_dir
+            raise RunError(f"{where}: the controller has no stable task set to test")
         result = retention(pool, cfg, controller, lower, sets, trials=trials, seed=seed,
                            progress=progress)
         result["figure6"] = _figure6(cfg, controller, result, base, figure, seed, paths[2:])
         result["stable_goals_original"] = len({s["most_frequent"] for s in post_sets
                                                if s["stable"]})
+        if original_maze:  # what the stable sets were chosen from
+            result["original_maze"] = True
         summary = (f"{result['stable_goals_original']} stable goals in the run's maze; stable "
                    f"sets keeping their goal at corridor scale " + ", ".join(
                        f"{f}: {v['retained']} of {v['of']} ({v['fraction']:.0%})"

@@ -381,6 +381,9 @@ def summarize(st: Study) -> dict:
     summary: dict = {"seeds": st.seeds, "study": str(st.study), "shrink": st.shrink}
     if retention := _by_mark(st, "retention", "", _retention_row):
         summary["retention"] = retention
+    # a multiscale run's sets stable in its maze alone (analyze retention --original-maze)
+    if retention := _by_mark(st, "retention", "-original-maze", _retention_row):
+        summary["retention_original_maze"] = retention
     if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
     if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag(bias_sets("task")), _map_row):
@@ -469,10 +472,12 @@ def _seed_list(seeds: list[str]) -> str:
 
 def format_summary(summary: dict) -> str:
     lines = []
-    by_mark = (("retention", "retention", lambda r: (
-        f"stable goals {fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
-        f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
-        f"{fmt_range(r['kept_x3'], '.0%')}")),
+    def kept(r):
+        return (f"stable goals {fmt_range(r['stable_goals'])}; stable sets kept at scale 1.5 "
+                f"{fmt_range(r['kept_x1.5'], '.0%')}, 2 {fmt_range(r['kept_x2'], '.0%')}, 3 "
+                f"{fmt_range(r['kept_x3'], '.0%')}")
+    by_mark = (("retention", "retention", kept),
+               ("retention_original_maze", "retention in the original maze", kept),
         ("scale_maps", "scale map", _map_line),
         ("scale_maps_task_bias", "scale map over the held bias", _map_line))
     for key, label, line in by_mark:

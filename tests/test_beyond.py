@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evolve.beyond import VARIANTS, Study
+from cli_helper import khepera
+from evolve.beyond import VARIANTS, Study, format_summary, summarize
 from evolve.config import load_config
 from evolve.evaluate import EVOLVE, Evaluator, trial_table
 from evolve.pool import SerialPool
@@ -423,3 +424,32 @@ def test_a_map_over_the_held_bias_moves_a_set_to_the_goal_of_the_bias_it_is_give
     with pytest.raises(ValueError, match="--plane tau_task: .* choose one of gamma_task0_sets, "
                                          "task_bias_sets"):
         sequence_grid(None, cfg, c, lower, [0.0], [0.0], plane="tau_task")
+
+
+def test_retention_in_the_original_maze_takes_a_multiscale_run_s_sets_from_that_maze(tmp_path):
+    """A run trained on two scales post-evaluates at both in turn, so a set that takes RLR in
+    the maze and LLR in the doubled one is not stable there. --original-maze takes the stable
+    sets from the maze alone, as for a run of one maze: that set is tested, and lost at 2."""
+    run = ROOT / "results" / "beyond" / "multiscale-held-from-multiscale" / "seed1"
+    for name in ("config.toml", "lower.json", "gen199_rank1.json"):
+        shutil.copy(run / name, tmp_path / name)
+    out = tmp_path / "ret.json"
+    khepera("analyze", "retention", tmp_path / "gen199_rank1.json", "--original-maze",
+            "--trials", 1, "--json", out, "--out", tmp_path / "ret.png", "--workers", 1,
+            "--quiet")
+    ret = json.loads(out.read_text())
+    assert ret["original_maze"] and (tmp_path / "fig6_original-original-maze.mcap").exists()
+    set3 = next(r for r in ret["scales"]["2"]["sets"] if r["set"] == 3)
+    assert set3["original"] == "RLR" and not set3["retained"]
+    assert ret["stable_goals_original"] >= 6  # 5 by the run's own post-evaluation
+    st = bare_study(tmp_path / "study", seeds=1)  # the summary reads it as its own row
+    (st.out / "retention").mkdir()
+    shutil.copy(out, st.out / "retention" /
+                "multiscale-held-from-multiscale-seed1-gen200-original-maze.json")
+    row = summarize(st)["retention_original_maze"]["multiscale-held-from-multiscale"]["200"]
+    assert row["seeds"][1]["stable_goals"] == ret["stable_goals_original"]
+    assert "retention in the original maze, multiscale-held-from-multiscale, generation 200" \
+        in format_summary(summarize(st))
+    r = khepera("analyze", "task-phase", tmp_path / "gen199_rank1.json", "--original-maze",
+                check=False)
+    assert r.returncode == 2 and "--original-maze is for retention" in r.stderr

@@ -30,6 +30,8 @@ def cmd_analyze(args) -> int:
     check_out(args.out, ".png", "--out")
     if args.motor_noise is not None and args.analysis != "stability":
         raise UsageError(f"--motor-noise is for stability, not {args.analysis}")
+    if args.original_maze and args.analysis != "retention":
+        raise UsageError(f"--original-maze is for retention, not {args.analysis}")
     if args.scale is not None and args.analysis != "scale-map":
         raise UsageError(f"--scale is for scale-map, not {args.analysis}")
     if args.analysis == "stability" and len(args.run) > 1:
@@ -55,7 +57,8 @@ def cmd_analyze(args) -> int:
                 trials=args.trials, seed=args.seed, out=args.out, json_path=args.json,
                 progress=None if args.quiet else args.analysis, generation=args.generation,
                 individual=args.individual, force=args.force, motor_noise=_motor_noise(args),
-                scale=args.scale, plane=args.plane, task_set=args.task_set)
+                scale=args.scale, plane=args.plane, task_set=args.task_set,
+                original_maze=args.original_maze)
     say(args, f"{args.analysis}: {summary}", f"  wrote {' and '.join(map(str, paths))}")
     return 0
 

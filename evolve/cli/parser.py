@@ -192,6 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--scale", type=at_least(0.1, float), metavar="F",
                    help="scale-map: every corridor length times F, trials F times as long "
                         "(default 2: experiment 3's enlarged maze)")
+    a.add_argument("--original-maze", action="store_true",
+                   help="retention of a run trained on several corridor scales: its stable "
+                        "sets and goals from a post-evaluation in its maze alone, not from its "
+                        "own (whose trials alternate the scales); files named -original-maze")
     a.add_argument("--trials", type=POSITIVE,
                    help="retention: trials per set and maze (default 5); stability: trials per "
                         "set (default 100); scale-map: trials per cell and maze, a cell keeping "

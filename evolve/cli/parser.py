@@ -195,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--original-maze", action="store_true",
                    help="retention of a run trained on several corridor scales: its stable "
                         "sets and goals from a post-evaluation in its maze alone, not from its "
-                        "own (whose trials alternate the scales); files named -original-maze")
+                        "own (whose trials alternate the scales); files named -original-maze "
+                        "(default off)")
     a.add_argument("--trials", type=POSITIVE,
                    help="retention: trials per set and maze (default 5); stability: trials per "
                         "set (default 100); scale-map: trials per cell and maze, a cell keeping "

@@ -478,8 +478,8 @@ def format_summary(summary: dict) -> str:
                 f"{fmt_range(r['kept_x3'], '.0%')}")
     by_mark = (("retention", "retention", kept),
                ("retention_original_maze", "retention in the original maze", kept),
-        ("scale_maps", "scale map", _map_line),
-        ("scale_maps_task_bias", "scale map over the held bias", _map_line))
+               ("scale_maps", "scale map", _map_line),
+               ("scale_maps_task_bias", "scale map over the held bias", _map_line))
     for key, label, line in by_mark:
         for name, by_g in summary.get(key, {}).items():
             for g, r in by_g.items():

@@ -446,10 +446,11 @@ def test_retention_in_the_original_maze_takes_a_multiscale_run_s_sets_from_that_
     (st.out / "retention").mkdir()
     shutil.copy(out, st.out / "retention" /
                 "multiscale-held-from-multiscale-seed1-gen200-original-maze.json")
-    row = summarize(st)["retention_original_maze"]["multiscale-held-from-multiscale"]["200"]
+    summary = summarize(st)
+    row = summary["retention_original_maze"]["multiscale-held-from-multiscale"]["200"]
     assert row["seeds"][1]["stable_goals"] == ret["stable_goals_original"]
     assert "retention in the original maze, multiscale-held-from-multiscale, generation 200" \
-        in format_summary(summarize(st))
+        in format_summary(summary)
     r = khepera("analyze", "task-phase", tmp_path / "gen199_rank1.json", "--original-maze",
                 check=False)
     assert r.returncode == 2 and "--original-maze is for retention" in r.stderr

@@ -193,7 +193,10 @@ class Study:
         diagnosis/NAME-seedS-genG-KIND) the maps that say why: its task-phase map (Figure 5)
         and its scale map (the same map at corridor scale 2, cell by cell). Where its sets
         also hold a bias (``fitness.held_biases``), which then picks a set's sequence as much
-        as gamma_task(0) does, a scale map over that bias too (KIND scale-map-GROUP-bias)."""
+        as gamma_task(0) does, a scale map over that bias too (KIND scale-map-GROUP-bias).
+        Returns the record of the issue's measure: for a variant trained on several corridor
+        scales, the one from its maze alone (retention/NAME-seedS-genG-original-maze.json,
+        ``analyze retention --original-maze``), made beside the default."""
         kept = self.kept(run, generations)
         stem = self.out / "diagnosis" / f"{name}-seed{s}-gen{generations}"
         for kind in ("task-phase", "scale-map"):
@@ -202,18 +205,29 @@ class Study:
         for plane in map(bias_sets, held):
             self.analyse("scale-map", kept, Path(f"{stem}-scale-map{plane_tag(plane)}"),
                          grid=self.grid, plane=plane)
-        return self.analyse("retention", kept,
-                            self.out / "retention" / f"{name}-seed{s}-gen{generations}")
+        stem = self.out / "retention" / f"{name}-seed{s}-gen{generations}"
+        record = self.analyse("retention", kept, stem)
+        if not self.multiscale(name):
+            return record
+        # trained on several scales, its post-evaluation takes them in turn: the issue's
+        # measure takes the stable sets and goals from its maze alone, as the baseline's
+        return self.analyse("retention", kept, Path(f"{stem}-original-maze"), original_maze=True)
+
+    def multiscale(self, name: str) -> bool:
+        """Whether variant ``name`` trains on several corridor scales (``fitness.scales``)."""
+        return name in VARIANTS and len(
+            getattr(load_config(self.config(name)).fitness, "scales", ())) > 1
 
     def best_variant(self) -> str:
         """The variant that meets the retention target at 100 (median kept at scale 2 >=
-        ``TARGET_KEPT``, median stable goals >= ``TARGET_STABLE``), then with the highest
-        median kept, then the most median stable goals, then by name."""
+        ``TARGET_KEPT``, median stable goals in the original maze >= ``TARGET_STABLE``), then
+        with the highest median kept, then the most median stable goals, then by name. A
+        variant trained on several scales is measured in its maze alone (:meth:`retention`)."""
         def key(v):
             rs = [self.retention(v, self.out / v / f"seed{s}", s, 100) for s in self.seeds]
             kept = statistics.median(r["scales"]["2"]["fraction"] if "scales" in r else 0.0
                                      for r in rs)
-            stable = statistics.median(self.post(v, s, 100)["stable_goals"] for s in self.seeds)
+            stable = statistics.median(r.get("stable_goals_original", 0) for r in rs)
             return kept >= TARGET_KEPT and stable >= TARGET_STABLE, kept, stable, v
         return max(VARIANTS, key=key)
 

@@ -240,23 +240,33 @@ def test_the_third_level_selects_both_sets_per_epoch():
 def test_the_best_variant_meets_the_retention_target_before_it_keeps_the_most(tmp_path):
     st = bare_study(tmp_path, seeds=3)
     (st.out / "retention").mkdir()
-    # kept at scale 2 and stable goals of seeds 1-3 at generation 100, as the stage writes them
+    # kept at scale 2 and stable goals of seeds 1-3 at generation 100, as the stage writes them:
+    # a variant trained on two scales is measured in its maze alone (NAME-...-original-maze)
     rows = {"multiscale": ([1.0, 1.0, 1.0], [4, 4, 5]),  # keeps all, too few goals
             "multiscale-tiebreak": ([0.9, 0.8, 0.5], [6, 7, 3]),  # median 0.8 and 6: the target
             "bottom-up-lowpass": ([0.1, 0.0, 0.0], [8, 8, 8])}
+    def record(v, s, kept, stable):
+        tag = "-original-maze" if st.multiscale(v) else ""
+        (st.out / "retention" / f"{v}-seed{s}-gen100{tag}.json").write_text(json.dumps(
+            {"scales": {"2": {"fraction": kept}}, "stable_goals_original": stable}))
     for v in VARIANTS:
         kept, stable = rows.get(v, ([0.0] * 3, [0] * 3))
         for s, (k, n) in enumerate(zip(kept, stable), 1):
             run = st.out / v / f"seed{s}"
             run.mkdir(parents=True)
             (run / "best_gen100.json").write_text("{}")
-            (run / "post_eval_gen100.json").write_text(json.dumps({"stable_goals": n}))
+            # the count over both scales in turn, which the target does not read
             (st.out / "retention" / f"{v}-seed{s}-gen100.json").write_text(json.dumps(
-                {"scales": {"2": {"fraction": k}}}))
+                {"scales": {"2": {"fraction": 1.0}}, "stable_goals_original": 8}))
+            record(v, s, k, n)
+    assert st.multiscale("multiscale-tiebreak") and not st.multiscale("bottom-up-lowpass")
     assert st.best_variant() == "multiscale-tiebreak"
-    (st.out / "retention" / "multiscale-tiebreak-seed2-gen100.json").write_text(json.dumps(
-        {"scales": {"2": {"fraction": 0.7}}}))  # median 0.7: none meets it; the most kept
+    record("multiscale-tiebreak", 2, 0.7, 7)  # median 0.7: none meets it; the most kept
     assert st.best_variant() == "multiscale"
+    for s in (1, 2):  # no stable set in the maze alone: none kept, no stable goal
+        (st.out / "retention" / f"multiscale-seed{s}-gen100-original-maze.json").write_text(
+            json.dumps({"error": "the controller has no stable task set to test"}))
+    assert st.best_variant() == "multiscale-tiebreak"  # 0.9, 0.7, 0.5 against 0, 0, 1
 
 
 def _probe(name):

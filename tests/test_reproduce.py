@@ -184,6 +184,11 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
               "multiscale-held-control-frozen-trials4"):
         assert (out / v / "seed1" / "lower.json").read_bytes() == \
             (out / "multiscale" / "seed1" / "best_gen1.json").read_bytes()
+    # a variant trained on two scales is measured in its maze alone too, the target's measure
+    assert set(summary["retention_original_maze"]) == {
+        v for v in summary["retention"] if v.startswith("multiscale")}
+    r = json.loads((out / "retention" / "multiscale-seed1-gen50-original-maze.json").read_text())
+    assert r.get("original_maze") or "no stable task set" in r["error"]
     assert set(summary["boundary_dimension"]) == {"depth3", "depth4", "depth3-noiseless",
                                                   "depth4-noiseless"}
     # beside each retention analysis its task-phase and scale maps, 3 x 3 cells here

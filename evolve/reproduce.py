@@ -73,7 +73,7 @@ def evolve_marks(experiment, out: Path, generations: int, seed: int, pools, quie
 def _choose_lower(runs: list[Path]) -> Path:
     def key(run):
         p = json.loads((run / "post_eval.json").read_text())
-        fit = float((run / "history.csv").read_text().splitlines()[-1].split(",")[1])
+        fit = float(read_history(run)[-1]["best"])
         both = p["turns_left_and_right"]
         contacts = p["left"]["collisions"] + p["right"]["collisions"]
         return (not both, contacts, -fit)

@@ -633,19 +633,15 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
                       f"; fitness of an evaluation ({result['fitness']['trials_per_set']} trials "
                       f"a set) {result['fitness']['mean']:.2f} ± {result['fitness']['sd']:.2f}"))
     else:
-        post = base / "post_eval.json"
-        if generation is not None or original_maze:  # its own post-evaluation, in cfg's maze
-            post_sets = post_evaluate(cfg, controller, lower)["sets"]
-        else:
-            own = _own_post_eval(base, controller)
-            if own is None:
-                raise RunError(f"{post}: missing, or of another generation; run khepera "
-                               f"evolve --out {base} --post-eval-only first")
-            post, post_sets = own
+        # the run's post-evaluation of this controller, else one made here with the same
+        # seeds (a past or another individual, or the maze alone: in cfg's maze)
+        own = None if generation is not None or original_maze else \
+            _own_post_eval(base, controller)
+        post_sets = own[1] if own else post_evaluate(cfg, controller, lower)["sets"]
         sets = [s["set"] for s in post_sets if s["stable"]]
         if not sets:
-            where = post if generation is None and not original_maze else run_dir
-            raise RunError(f"{where}: the controller has no stable task set to test")
+            raise RunError(f"{own[0] if own else run_dir}: the controller has no stable task "
+                           f"set to test")
         result = retention(pool, cfg, controller, lower, sets, trials=trials, seed=seed,
                            progress=progress)
         result["figure6"] = _figure6(cfg, controller, result, base, figure, seed, paths[2:])
@@ -666,14 +662,20 @@ def analyze(name: str, run_dir: str | Path, pool, *, grid: int = 21,
 
 
 def _own_post_eval(base: Path, controller: Controller) -> tuple[Path, list] | None:
-    """The post-evaluation of this controller's generation, as (path, its sets): the one
-    ``khepera reproduce`` kept for a mark (``post_eval_genG.json``, generation G - 1 counted
-    from 0), which a run carried on past the mark keeps, else the run's ``post_eval.json``."""
+    """The post-evaluation of this controller, as (path, its sets): the one ``khepera
+    reproduce`` kept for a mark (``post_eval_genG.json``, generation G - 1 counted from 0),
+    which a run carried on past the mark keeps, else the run's ``post_eval.json``; each is of
+    the controller beside it (``best_genG.json``, ``best.json``), so another individual of the
+    same generation (``analyze pick``'s, a ranked one) has none."""
     g = controller.provenance.get("generation")
-    for path in (base / f"post_eval_gen{(g or 0) + 1}.json", base / "post_eval.json"):
-        if path.exists():
+    i = controller.provenance.get("individual")
+    for tag in (f"_gen{(g or 0) + 1}", ""):
+        path, tested = base / f"post_eval{tag}.json", base / f"best{tag}.json"
+        if path.exists() and tested.exists():
             post = json.loads(path.read_text())
-            if post.get("generation") == g:
+            of = json.loads(tested.read_text()).get("provenance", {})
+            if post.get("generation") == g and (of.get("generation"), of.get("individual")) \
+                    == (g, i):
                 return path, post["sets"]
     return None
 

@@ -25,7 +25,7 @@ from khepera_mj.maze import MazeParams, maze_from_dict
 from khepera_mj.sim import Simulator, make_scene
 from evolve.config import Config, validate
 
-EVOLVE, POST_EVAL, SINGLE = 0, 1, 2  # seed purposes
+EVOLVE, POST_EVAL, SINGLE, PICK = 0, 1, 2, 3  # seed purposes (PICK: evolve.pick)
 
 
 def make_context(cfg: Config, lower: Controller | None = None) -> dict:

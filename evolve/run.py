@@ -362,22 +362,29 @@ class Run:
     def best_controller(self) -> Controller:
         if self.evaluated is None:
             raise RunError(f"{self.out}: no generation has been evaluated yet; resume the run")
+        return self.individual(int(self.ga.ranking(self.evaluated[1])[0]))
+
+    def individual(self, i: int) -> Controller:
+        """Individual ``i`` of the last evaluated generation, as a controller."""
+        if self.evaluated is None:
+            raise RunError(f"{self.out}: no generation has been evaluated yet; resume the run")
         pop, fit = self.evaluated
-        i = int(self.ga.ranking(fit)[0])
         gen = self.state.generation - 1
         return _controller(self.evaluator.layout, self.cfg, self.lower, pop[i], gen, i, fit[i])
 
-    def _trials(self, pool, population: np.ndarray, generation: int):
+    def _trials(self, pool, population: np.ndarray, generation: int, purpose: int = EVOLVE):
         task = self.task
-        trials = trial_table(self.cfg.ga.seed, EVOLVE, generation, len(population),
+        trials = trial_table(self.cfg.ga.seed, purpose, generation, len(population),
                              task.n_epochs, task.trials)
         calls = chunk_calls(self.context, population, trials, self.cfg.eval.batch_size,
                             getattr(pool, "workers", 1))
         return trials, concat_results(pool.map(run_chunk, calls))
 
-    def evaluate(self, pool, population: np.ndarray, generation: int) -> tuple[np.ndarray, dict]:
-        """Fitness (P,) and the task's measures of one generation's population."""
-        trials, res = self._trials(pool, population, generation)
+    def evaluate(self, pool, population: np.ndarray, generation: int,
+                 purpose: int = EVOLVE) -> tuple[np.ndarray, dict]:
+        """Fitness (P,) and the task's measures of one generation's population (``purpose``:
+        the seeds' purpose, evolution's unless told; evolve.pick scores on its own)."""
+        trials, res = self._trials(pool, population, generation, purpose)
         return self.task.fitness(trials.individual, trials.epoch, res, len(population))
 
     def evolve(self, pool, progress: Callable[[dict], None] | None = None) -> None:

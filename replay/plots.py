@@ -601,6 +601,31 @@ def plot_compare_flat(summary: dict, path: str | Path) -> Path:
 
 
 # ---------------------------------------------------------------------- stability
+def plot_pick(record: dict, path: str | Path) -> Path:
+    """``analyze pick``: each of the fittest of a generation by its rank, its fitness on the
+    one evaluation evolution ranked it by (open) and its mean over the pick's own evaluations,
+    with their spread (filled, whiskers one standard deviation); the one picked in red."""
+    cands = record["candidates"]
+    x = np.arange(len(cands))
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.plot(x, [c["fitness"] for c in cands], "o", mfc="none", color="tab:blue",
+            label="the evaluation evolution ranked by")
+    ax.errorbar(x, [c["mean"] for c in cands], yerr=[c["sd"] for c in cands], fmt="o",
+                color="black", capsize=3,
+                label=f"mean of {record['evaluations']} evaluations of its own (± sd)")
+    r = record["picked"]["rank"]
+    ax.plot([r], [cands[r]["mean"]], "o", color="tab:red", ms=9, zorder=3, label="picked")
+    ax.set_xticks(x)
+    ax.set_xlabel(f"rank in generation {record['generation']}, by evolution's fitness")
+    ax.set_ylabel("fitness")
+    ax.set_title(f"the kept controller re-picked: rank {r} of the {record['top']} fittest",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=8,
+              frameon=False)
+    return save_figure(fig, path)
+
+
 def plot_stability(result: dict, path: str | Path) -> Path:
     """Left: each set's chances of reaching each goal (a bar of stacked outcomes, in the
     sequences' fixed colours; the 95% interval of its most frequent goal as a whisker), with the

@@ -1,15 +1,18 @@
 """The analyses on tiny grids, through the real command, on runs made by `khepera evolve`."""
 import json
+import shutil
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from evolve.analysis import fitness_draws, rule_draws, stable_target, topological_order
+from evolve.analysis import (_own_post_eval, fitness_draws, rule_draws, stable_target,
+                             topological_order)
 from evolve.config import load_config
 from evolve.evaluate import Evaluator
+from evolve.run import Run
 from khepera_mj.controller import load_controller
-from cli_helper import TINY_EIGHT_GOAL, khepera
+from cli_helper import ROOT, TINY_EIGHT_GOAL, khepera
 
 
 @pytest.fixture(scope="module")
@@ -289,3 +292,45 @@ def test_task_phase_of_a_past_individual(runs):
     assert (result["controller"]["generation"], result["controller"]["individual"]) == (0, 1)
     r = khepera("analyze", "task-phase", e, "--generation", 5, check=False)
     assert r.returncode == 2 and "generations 0-0" in r.stderr
+
+
+def test_pick_rescores_the_fittest_on_trials_of_their_own_and_leaves_the_run(runs, tmp_path):
+    run = tmp_path / "e"
+    shutil.copytree(runs[1], run)
+    kept = {p.name: p.read_bytes() for p in run.iterdir() if p.suffix in (".npz", ".csv",
+                                                                          ".json")}
+    args = ["analyze", "pick", run, "--top", 3, "--evaluations", 2, "--quiet"]
+    r = khepera(*args, "--workers", 2)
+    assert "rank " in r.stdout and f"wrote {run / 'pick_gen1.png'}" in r.stdout
+    record = json.loads((run / "pick_gen1.json").read_text())
+    with np.load(run / "checkpoint.npz") as z:
+        fitness = z["evaluated_fitness"]
+    fittest = np.argsort(-fitness, kind="stable")[:3]  # the candidates: the three fittest
+    assert [c["individual"] for c in record["candidates"]] == fittest.tolist()
+    assert [c["fitness"] for c in record["candidates"]] == fitness[fittest].tolist()
+    means = [c["mean"] for c in record["candidates"]]
+    assert record["picked"]["rank"] == means.index(max(means))  # the first of equal means
+    # the picked controller is that individual of the last generation, as the run makes it
+    picked = load_controller(run / "picked_gen1.json")
+    i = record["picked"]["individual"]
+    want = Run.open(run).individual(i)
+    assert (picked.provenance["generation"], picked.provenance["individual"]) == (0, i)
+    assert all(np.array_equal(picked.parameters[k], want.parameters[k])
+               for k in want.parameters)
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.name in kept} == kept
+    # on one worker, the same pick
+    khepera(*args, "--workers", 1, "--json", tmp_path / "one.json", "--out",
+            tmp_path / "one.png", "--force")
+    assert json.loads((tmp_path / "one.json").read_text()) == record
+    for extra, says in (((), "pick_gen1.png exists; give --force"),
+                        (("--generation", 0), "leave out --generation")):
+        r = khepera(*args, *extra, check=False)
+        assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and says in r.stderr
+
+
+def test_a_run_s_post_evaluation_is_of_the_controller_beside_it_not_its_generation_s_others():
+    run = ROOT / "results" / "beyond" / "multiscale-held-from-multiscale" / "seed1"
+    own = _own_post_eval(run, load_controller(run / "best_gen200.json"))
+    assert own[0] == run / "post_eval_gen200.json"
+    # generation 199's second fittest: analyses post-evaluate it themselves
+    assert _own_post_eval(run, load_controller(run / "gen199_rank1.json")) is None

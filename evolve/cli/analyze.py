@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from khepera_mj.files import atomic_write_text
-from evolve import analysis, boundary
+from evolve import analysis, boundary, pick
 from evolve.cli.common import UsageError, check_out, say
 from evolve.pool import make_pool
 from evolve.run import RunError
@@ -44,8 +44,16 @@ def cmd_analyze(args) -> int:
         if value is not None and args.analysis not in ("task-phase", "scale-map"):
             raise UsageError(f"{option} is for task-phase and scale-map, not {args.analysis}")
     span = _span(args.range) if args.range else None
+    if args.analysis == "pick" and args.generation is not None:
+        raise UsageError("pick chooses from the run's last evaluated generation (its "
+                         "checkpoint): leave out --generation")
     with make_pool(args.workers, args.scheduler, args.connect_timeout) as pool:
-        if args.analysis == "boundary-dimension":
+        if args.analysis == "pick":
+            _, summary, paths = pick.pick(
+                args.run[0], pool, top=args.top, evaluations=args.evaluations, out=args.out,
+                json_path=args.json, force=args.force,
+                progress=None if args.quiet else args.analysis)
+        elif args.analysis == "boundary-dimension":
             _, summary, paths = boundary.analyze(
                 args.run[0], pool, grids=args.grids, span=span or (-10.0, 10.0), zoom=args.zoom,
                 seed=args.seed, out=args.out, json_path=args.json,

@@ -7,7 +7,7 @@ import sys
 from khepera_mj import maze, robot
 from replay.log import versions
 from replay.viewer import KEYS_HELP
-from evolve import analysis, boundary
+from evolve import analysis, boundary, pick
 from evolve import beyond as beyond_mod
 from evolve.cli.analyze import cmd_analyze
 from evolve.cli.common import NONNEGATIVE, POSITIVE, Parser, at_least
@@ -159,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("analyze", help="the paper's analyses: Figures 3, 5, 6")
     a.add_argument("analysis", choices=(*analysis.ANALYSES, "compare-flat",
-                                        "boundary-dimension"),
+                                        "boundary-dimension", "pick"),
                    help="control-phase: Figure 3 (a tmaze run); task-phase: Figure 5; "
                         "scale-map: Figure 5 in the run's maze and at corridor scale --scale, "
                         "and the cells whose sequence is the same in both; "
@@ -169,7 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "from it); compare-flat: a flat network "
                         "beside each run; boundary-dimension: the box-counting dimension of "
                         "Figure 5's boundaries at --grids resolutions, with baselines and "
-                        "--zoom zooms (RUN_DIR/boundary_dimension.png and .json)")
+                        "--zoom zooms (RUN_DIR/boundary_dimension.png and .json); pick: "
+                        "the kept controller chosen again, the --top fittest of the run's "
+                        "last generation each scored --evaluations times on trials of its "
+                        "own (RUN_DIR/picked_genG.json, pick_genG.png and .json)")
     a.add_argument("run", metavar="RUN_DIR", nargs="+",
                    help="a run folder (compare-flat: one or more hierarchical eight-goal runs; "
                         "stability: one or more runs, and the chance that at least 3 count three "
@@ -213,6 +216,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--noiseless", action="store_true",
                    help="boundary-dimension: sensor and motor noise off (default: the "
                         "run's)")
+    a.add_argument("--top", type=POSITIVE, default=pick.TOP, metavar="K",
+                   help=f"pick: the K fittest of the generation are the candidates (default "
+                        f"{pick.TOP})")
+    a.add_argument("--evaluations", type=POSITIVE, default=pick.EVALUATIONS, metavar="N",
+                   help=f"pick: evaluations of each candidate, each as evolution scores it "
+                        f"(default {pick.EVALUATIONS})")
     a.add_argument("--motor-noise", choices=("on", "off"),
                    help="stability: the motor noise on or off whatever the run evolved with, "
                         "e.g. how a controller evolved without noise fares with it; files "
@@ -221,14 +230,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="noise seed of the sweep (default 0)")
     a.add_argument("--out", metavar="FILE.png|DIR",
                    help="the figure (default RUN_DIR/fig3.png, fig5.png, scale_map.png or "
-                        "fig6.png; with --generation G RUN_DIR/figN-genG-indI.png); "
+                        "fig6.png; with --generation G RUN_DIR/figN-genG-indI.png; pick: "
+                        "RUN_DIR/pick_genG.png); "
                         "compare-flat: the folder "
                         "for the flat runs RUN-flat, compare_flat.png and compare_flat.json "
                         "(default: the first run's parent folder)")
     a.add_argument("--json", metavar="FILE.json",
                    help="the numbers (default RUN_DIR/control_phase.json, task_phase.json, "
                         "scale_map.json or retention.json, -genG-indI before .json with "
-                        "--generation; "
+                        "--generation; pick: RUN_DIR/pick_genG.json; "
                         "compare-flat: OUT/compare_flat.json); retention also writes "
                         "RUN_DIR/fig6_original.mcap and fig6_enlarged.mcap")
     a.add_argument("--force", action="store_true",

@@ -59,7 +59,8 @@ def pick(run_dir: str | Path, pool, *, top: int = TOP, evaluations: int = EVALUA
     candidates = [{"rank": r, "individual": int(i), "fitness": float(fitness[i]),
                    "mean": float(m), "sd": float(s)}
                   for r, (i, m, s) in enumerate(zip(ranks, mean, scores.std(axis=0)))]
-    record = {"run": str(run_dir), "generation": generation - 1, "top": len(ranks),
+    record = {"run": str(run_dir), "name": controller.provenance["run"],
+              "generation": generation - 1, "top": len(ranks),
               "evaluations": evaluations, "trials_per_set": run.task.trials,
               "candidates": candidates, "picked": candidates[best],
               "controller": str(paths[2])}

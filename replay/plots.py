@@ -618,8 +618,8 @@ def plot_pick(record: dict, path: str | Path) -> Path:
     ax.set_xticks(x)
     ax.set_xlabel(f"rank in generation {record['generation']}, by evolution's fitness")
     ax.set_ylabel("fitness")
-    ax.set_title(f"the kept controller re-picked: rank {r} of the {record['top']} fittest",
-                 fontsize=10)
+    ax.set_title(f"{record['name']}: the kept controller re-picked, rank {r} of the "
+                 f"{record['top']} fittest", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=8,
               frameon=False)

@@ -29,7 +29,9 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      seed at each mark, third-level-genG.png
   6. the best retention variant (one that meets the target at 100, then the highest median
      fraction kept at scale 2, then the most median stable goals) seeds 1-5 on to 200, and
-     its retention at 200
+     its retention at 200; then each seed's kept controller chosen again by re-evaluation
+     (``analyze pick``: VARIANT/seedS/picked_gen200.json), and that one's retention (both
+     measures) and stability, in diagnosis/VARIANT-seedS-gen200-picked-KIND.json
   7. the sixteen-goals seed with the most stable goals at 200 on to 500
   8. sixteen goals with the best variant's changes (sixteen-goals-VARIANT), seeds 1-3 to 200
      (a seeded variant's seed S starting from sixteen-goals seed S's best at generation 50)
@@ -52,6 +54,7 @@ from khepera_mj.files import atomic_write_text
 from evolve import boundary
 from evolve.analysis import plane_tag
 from evolve.config import dumps_config, load_config
+from evolve.pick import pick
 from evolve.pool import pool_factory
 from evolve.reproduce import analyse_once, evolve_marks, fmt_range, read_json, stats
 from evolve.run import RunError, checkpoint_generation, is_run_folder
@@ -218,6 +221,34 @@ class Study:
         return name in VARIANTS and len(
             getattr(load_config(self.config(name)).fitness, "scales", ())) > 1
 
+    def picked(self, folder: str, s: int, generations: int) -> dict | None:
+        """Stage 6's remedy for a one-draw pick: the kept controller of a run at a mark chosen
+        again by re-evaluation (``analyze pick``, its defaults; made only while the run's
+        checkpoint is at the mark), then that controller's retention (in its maze alone too,
+        for a variant trained on several scales) and its stability, in
+        diagnosis/FOLDER-seedS-genG-picked-KIND.json. Returns the pick's record (None: the
+        run is not at the mark)."""
+        run, g = self.out / folder / f"seed{s}", self.g(generations)
+        stem = self.out / "diagnosis" / f"{folder}-seed{s}-gen{generations}-picked"
+        record = read_json(Path(f"{stem}-pick.json"))
+        if record is None:
+            if checkpoint_generation(run) != g:
+                self.say(f"{run} is not at generation {g}; its pick waits for it")
+                return None
+            self.say(f"pick on {run}")
+            with self.pools() as pool:
+                record = pick(run, pool, out=Path(f"{stem}-pick.png"),
+                              json_path=Path(f"{stem}-pick.json"), force=True,
+                              progress=None if self.quiet else "pick")[0]
+        controller = run / f"picked_gen{g}.json"
+        self.analyse("retention", controller, Path(f"{stem}-retention"))
+        if self.multiscale(folder):
+            self.analyse("retention", controller, Path(f"{stem}-original-maze"),
+                         original_maze=True)
+        self.analyse("stability", controller, Path(f"{stem}-stability"),
+                     trials=max(2, STABILITY_TRIALS // self.shrink))
+        return record
+
     def best_variant(self) -> str:
         """The variant that meets the retention target at 100 (median kept at scale 2 >=
         ``TARGET_KEPT``, median stable goals in the original maze >= ``TARGET_STABLE``), then
@@ -286,6 +317,7 @@ def beyond(out: Path, study: Path, **options) -> dict:
     st.evolve(st.config(best), best, st.seeds, 200, marks=(50, 100), top_down=st.start_run(best))
     for s in st.seeds:
         st.retention(best, st.out / best / f"seed{s}", s, 200)
+        st.picked(best, s, 200)
     # 7. the best sixteen-goals seed to 500
     st.carry_best(st.config("sixteen-goals"), "sixteen-goals", three, 500)
     # 8., 9. sixteen goals with the best variant's changes to 200, its best seed to 500
@@ -398,6 +430,11 @@ def summarize(st: Study) -> dict:
     # a multiscale run's sets stable in its maze alone (analyze retention --original-maze)
     if retention := _by_mark(st, "retention", "-original-maze", _retention_row):
         summary["retention_original_maze"] = retention
+    # stage 6's kept controllers chosen again by re-evaluation (analyze pick)
+    for key, suffix in (("retention_picked", "-picked-retention"),
+                        ("retention_picked_original_maze", "-picked-original-maze")):
+        if retention := _by_mark(st, "diagnosis", suffix, _retention_row):
+            summary[key] = retention
     if maps := _by_mark(st, "diagnosis", "-scale-map", _map_row):
         summary["scale_maps"] = maps
     if maps := _by_mark(st, "diagnosis", "-scale-map" + plane_tag(bias_sets("task")), _map_row):
@@ -492,6 +529,9 @@ def format_summary(summary: dict) -> str:
                 f"{fmt_range(r['kept_x3'], '.0%')}")
     by_mark = (("retention", "retention", kept),
                ("retention_original_maze", "retention in the original maze", kept),
+               ("retention_picked", "retention, controller re-picked", kept),
+               ("retention_picked_original_maze",
+                "retention in the original maze, controller re-picked", kept),
                ("scale_maps", "scale map", _map_line),
                ("scale_maps_task_bias", "scale map over the held bias", _map_line))
     for key, label, line in by_mark:

@@ -221,6 +221,15 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
     assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]
     assert {"50", "200", "500"} <= set(summary["goals"][best[0]])  # its best seed to 500 too
+    # stage 6's kept controllers at 200 (here 2) chosen again by re-evaluation, then measured
+    v = best[0].removeprefix("sixteen-goals-")
+    pick = json.loads((out / "diagnosis" / f"{v}-seed1-gen200-picked-pick.json").read_text())
+    assert pick["generation"] == 1 and (out / v / "seed1" / "picked_gen2.json").exists()
+    assert set(summary["retention_picked"]) == {v}
+    assert set(summary.get("retention_picked_original_maze", {})) == (
+        {v} if v.startswith("multiscale") else set())
+    r = json.loads((out / "diagnosis" / f"{v}-seed1-gen200-picked-stability.json").read_text())
+    assert r["trials"] == 2 and r["controller"]["individual"] == pick["picked"]["individual"]
     merged = (out / f"{best[0]}.toml").read_text()
     assert 'name = "depth4"' in merged and "task_sets = 24" in merged
     for depth, tag in ((3, ""), (4, ""), (3, "-noiseless"), (4, "-noiseless")):

@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from khepera_mj.controller import save_controller
 from khepera_mj.files import atomic_write_text
+from evolve.analysis import refuse_existing
 from evolve.evaluate import PICK
 from evolve.run import Run, RunError
 
@@ -37,7 +38,6 @@ def pick(run_dir: str | Path, pool, *, top: int = TOP, evaluations: int = EVALUA
          progress: str | None = None) -> tuple[dict, str, list[Path]]:
     """Re-pick a run's kept controller (see the module); returns (the record, a one-line
     summary, the files written). Files that exist are refused unless ``force``."""
-    from evolve.analysis import refuse_existing  # its one rule for outputs
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise RunError(f"{run_dir}: pick takes a run folder (its checkpoint holds the "

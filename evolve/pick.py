@@ -43,12 +43,10 @@ def pick(run_dir: str | Path, pool, *, top: int = TOP, evaluations: int = EVALUA
         raise RunError(f"{run_dir}: pick takes a run folder (its checkpoint holds the "
                        f"generation it picks from), not a controller file")
     run = Run.open(run_dir)
-    if run.evaluated is None:
-        raise RunError(f"{run_dir}: no generation has been evaluated yet; resume the run")
+    population, fitness = run.last_evaluated()
     generation = run.state.generation  # generations evaluated; the last is generation - 1
     paths = output_paths(run_dir, generation, out, json_path)
     refuse_existing(paths, force)
-    population, fitness = run.evaluated
     ranks = run.ga.ranking(fitness)[:top]
     scores = np.empty((evaluations, len(ranks)))
     for e in tqdm(range(evaluations), desc=progress, unit="evaluation", disable=not progress):

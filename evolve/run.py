@@ -359,16 +359,18 @@ class Run:
             save_controller(self.out / "best.json", self.best_controller())
 
     # ------------------------------------------------------------------ evolution
-    def best_controller(self) -> Controller:
+    def last_evaluated(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last evaluated generation's population and fitness (a one-line error if none)."""
         if self.evaluated is None:
             raise RunError(f"{self.out}: no generation has been evaluated yet; resume the run")
-        return self.individual(int(self.ga.ranking(self.evaluated[1])[0]))
+        return self.evaluated
+
+    def best_controller(self) -> Controller:
+        return self.individual(int(self.ga.ranking(self.last_evaluated()[1])[0]))
 
     def individual(self, i: int) -> Controller:
         """Individual ``i`` of the last evaluated generation, as a controller."""
-        if self.evaluated is None:
-            raise RunError(f"{self.out}: no generation has been evaluated yet; resume the run")
-        pop, fit = self.evaluated
+        pop, fit = self.last_evaluated()
         gen = self.state.generation - 1
         return _controller(self.evaluator.layout, self.cfg, self.lower, pop[i], gen, i, fit[i])
 

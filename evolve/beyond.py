@@ -37,6 +37,10 @@ a mark before any goes past it, so that a study stopped early has whole rows:
      (a seeded variant's seed S starting from sixteen-goals seed S's best at generation 50)
   9. its seed with the most stable goals at 200 on to 500
 
+The summary (``summarize``, ``--summary``) writes summary.json, every number BEYOND.md
+reports, and retention-target.png: every row's seeds against the retention target, by the
+issue's measure.
+
 ``--shrink N`` divides every generation count by N (at least 1), and stage 5's stability
 trials (at least 2), to try the pipeline; with
 ``khepera reproduce --exp2-generations`` of 100/N it finds the baseline's marks.
@@ -466,6 +470,7 @@ def summarize(st: Study) -> dict:
         if marks:
             summary.setdefault("goals", {})[folder] = marks
     _third_level_figures(st, summary.get("goals", {}))
+    _retention_figure(st, summary)
     if runs := _runs(st):
         summary["runs"] = runs
     atomic_write_text(st.out / "summary.json", json.dumps(summary, indent=1) + "\n")
@@ -495,6 +500,30 @@ def _third_level_figures(st: Study, goals: dict) -> None:
                                    zip(THIRD_LEVEL, arms)}} for s in seeds]
             plot_compare_flat({"arms": list(THIRD_LEVEL), "runs": rows},
                               st.out / f"third-level-gen{g}.png")
+
+
+def _retention_figure(st: Study, summary: dict) -> None:
+    """The issue's retention measure, row by row and seed by seed, against the target, in
+    OUT/retention-target.png (rows: :func:`retention_rows`)."""
+    if rows := retention_rows(st, summary):
+        from replay.plots import plot_retention_target  # lazy, as _third_level_figures's
+        plot_retention_target(rows, TARGET_KEPT, TARGET_STABLE, st.out / "retention-target.png",
+                              seeds=len(st.seeds))
+
+
+def retention_rows(st: Study, summary: dict) -> list[dict]:
+    """The issue's retention measure of the baseline and every variant at each mark it has
+    reached, a variant trained on several corridor scales in its maze alone, and stage 6's
+    re-picked controllers as rows of their own: [{label, seeds: {seed: (stable goals in the
+    original maze, fraction of stable sets kept at scale 2)}}]."""
+    rows = []
+    for name in ("baseline",) + VARIANTS:
+        alone = name != "baseline" and st.multiscale(name)
+        for key, tag in (("retention", ""), ("retention_picked", ", re-picked")):
+            for g, r in summary.get(key + "_original_maze" * alone, {}).get(name, {}).items():
+                rows.append({"label": f"{name}, generation {g}{tag}", "seeds": {
+                    s: (v["stable_goals"], v["kept_x2"]) for s, v in r["seeds"].items()}})
+    return rows
 
 
 def _map_line(r: dict) -> str:

@@ -709,3 +709,61 @@ def plot_stability(result: dict, path: str | Path) -> Path:
     fig.suptitle(f"{who}: {n} trials a set", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+# ---------------------------------------------------------------------- the retention target
+def plot_retention_target(rows: list[dict], target_kept: float, target_stable: int,
+                          path: str | Path, seeds: int = 5) -> Path:
+    """Each row (a variant at a mark: ``label`` and ``seeds``, {seed: (stable goals, fraction
+    kept at scale 2)}) on two panels sharing the rows: the fraction of stable sets kept at
+    corridor scale 2 and the stable goals in the original maze, each seed a dot (green where
+    that seed meets both halves of the target) and the median a black bar, the target dashed.
+    A row whose medians over all ``seeds`` seeds meet both is shaded; a row with fewer seeds
+    says how many."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 1.4 + 0.27 * len(rows)), sharey=True,
+                             gridspec_kw={"width_ratios": [1.2, 1]})
+    top = max([8] + [g for r in rows for g, _ in r["seeds"].values()])
+    labels = []
+    for i, row in enumerate(rows):
+        vals = [row["seeds"][s] for s in sorted(row["seeds"], key=int)]
+        stable = np.array([v[0] for v in vals], dtype=float)
+        kept = np.array([v[1] for v in vals], dtype=float)
+        meets = (kept >= target_kept) & (stable >= target_stable)
+        dy = (np.arange(len(vals)) - (len(vals) - 1) / 2) * 0.13  # seeds side by side
+        medians = (np.median(kept), np.median(stable))
+        whole = len(vals) >= seeds
+        if whole and medians[0] >= target_kept and medians[1] >= target_stable:
+            for ax in axes:
+                ax.axhspan(i - 0.45, i + 0.45, color="tab:green", alpha=0.15, lw=0)
+        for ax, v, m in zip(axes, (kept, stable), medians):
+            ax.plot([m, m], [i - 0.38, i + 0.38], color="black", lw=2.2, zorder=2)
+            ax.scatter(v, i + dy, s=14, c=np.where(meets, "tab:green", "0.55"), zorder=3)
+        labels.append(row["label"] + ("" if whole else
+                                      f" ({len(vals)} seed{'s' * (len(vals) > 1)})"))
+    axes[0].set_yticks(range(len(rows)), labels, fontsize=8)
+    axes[0].set_ylim(len(rows) - 0.5, -0.5)
+    for ax, line, xlabel in ((axes[0], target_kept, "stable sets kept at corridor scale 2"),
+                             (axes[1], target_stable, "stable goals in the original maze")):
+        ax.axvline(line, color="tab:red", ls="--", lw=1.2, zorder=1)
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+        ax.xaxis.set_label_position("top")
+        ax.xaxis.tick_top()
+    axes[0].set_xlim(-0.03, 1.03)
+    axes[0].xaxis.set_major_formatter(lambda v, _: f"{v:.0%}")
+    axes[1].set_xlim(-0.3, top + 0.3)
+    axes[1].xaxis.set_major_locator(MaxNLocator(integer=True))
+    handles = [Line2D([], [], color="black", lw=2.2, label="median over the seeds"),
+               Line2D([], [], ls="none", marker="o", ms=4, color="0.55", label="a seed"),
+               Line2D([], [], ls="none", marker="o", ms=4, color="tab:green",
+                      label="a seed at the target (both halves)"),
+               Line2D([], [], color="tab:red", ls="--", lw=1.2,
+                      label=f"target: {target_kept:.0%} kept, {target_stable} stable goals"),
+               Patch(color="tab:green", alpha=0.15,
+                     label=f"medians over {seeds} seeds at the target")]
+    height = fig.get_figheight()
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle("retention: each row's seeds against the target (a variant trained on "
+                 "several corridor scales counted in its maze alone)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.5 / height, 1, 1))
+    return save_figure(fig, path)

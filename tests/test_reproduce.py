@@ -217,6 +217,15 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
         assert r["trials"] == 2 and len(r["sets"]) == 16
         assert summary["goals"][arm]["100"]["held"]["n"] == 1
     assert (out / "third-level-gen50.png").read_bytes()[:4] == b"\x89PNG"  # the two, by seed
+    # the retention target's figure: the measure, a multiscale variant in its maze alone
+    assert (out / "retention-target.png").read_bytes()[:4] == b"\x89PNG"
+    from evolve.beyond import Study, retention_rows
+    rows = {r["label"]: r["seeds"] for r in retention_rows(Study(out, study, seeds=1), summary)}
+    assert list(rows)[0] == "baseline, generation 50"
+    alone = summary["retention_original_maze"]["multiscale"]["50"]["seeds"]["1"]
+    assert rows["multiscale, generation 50"] == {"1": (alone["stable_goals"], alone["kept_x2"])}
+    one = summary["retention"]["bottom-up-ir"]["50"]["seeds"]["1"]
+    assert rows["bottom-up-ir, generation 50"] == {"1": (one["stable_goals"], one["kept_x2"])}
     assert {"50", "200", "500"} <= set(summary["goals"]["sixteen-goals"])  # 1, 2 and 5 here
     best = [f for f in summary["goals"] if f.startswith("sixteen-goals-")]
     assert len(best) == 1 and best[0].removeprefix("sixteen-goals-") in summary["retention"]
@@ -226,6 +235,7 @@ def test_beyond_builds_on_the_study_runs_every_stage_and_resumes(study):
     pick = json.loads((out / "diagnosis" / f"{v}-seed1-gen200-picked-pick.json").read_text())
     assert pick["generation"] == 1 and (out / v / "seed1" / "picked_gen2.json").exists()
     assert set(summary["retention_picked"]) == {v}
+    assert f"{v}, generation 200, re-picked" in rows
     assert set(summary.get("retention_picked_original_maze", {})) == (
         {v} if v.startswith("multiscale") else set())
     r = json.loads((out / "diagnosis" / f"{v}-seed1-gen200-picked-stability.json").read_text())

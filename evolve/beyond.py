@@ -520,7 +520,8 @@ def retention_rows(st: Study, summary: dict) -> list[dict]:
     for name in ("baseline",) + VARIANTS:
         alone = name != "baseline" and st.multiscale(name)
         for key, tag in (("retention", ""), ("retention_picked", ", re-picked")):
-            for g, r in summary.get(key + "_original_maze" * alone, {}).get(name, {}).items():
+            by_g = summary.get(f"{key}_original_maze" if alone else key, {}).get(name, {})
+            for g, r in by_g.items():
                 rows.append({"label": f"{name}, generation {g}{tag}", "seeds": {
                     s: (v["stable_goals"], v["kept_x2"]) for s, v in r["seeds"].items()}})
     return rows

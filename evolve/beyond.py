@@ -518,7 +518,7 @@ def retention_rows(st: Study, summary: dict) -> list[dict]:
     original maze, fraction of stable sets kept at scale 2)}}]."""
     rows = []
     for name in ("baseline",) + VARIANTS:
-        alone = name != "baseline" and st.multiscale(name)
+        alone = st.multiscale(name)  # False for the baseline, not a variant
         for key, tag in (("retention", ""), ("retention_picked", ", re-picked")):
             by_g = summary.get(f"{key}_original_maze" if alone else key, {}).get(name, {})
             for g, r in by_g.items():
